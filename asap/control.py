@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -9,6 +10,9 @@ import numpy as np
 from ._checks import as_nodes, as_points, as_rest, disjoint
 from .jacobian import check_pinned, gripper_jacobian, point_pose, point_pose_jacobian, servo_jacobian, wrap_angle
 from .model import asap_matrix
+
+_F64 = np.dtype(float)
+_ND = np.ndarray
 
 
 def _gain_matrix(gain, size: int, what: str) -> np.ndarray:
@@ -119,6 +123,8 @@ class ShapeController:
         self.gain = _gain_matrix(gain, size, "the stacked gripper velocities")
         self._kpinv = None
         self._pose_parts = None
+        #: constant parts of the lean path of :meth:`velocity` (None: not applicable)
+        self._lean = self._lean_parts() if type(self) is ShapeController and feature == "position" else None
 
     @staticmethod
     def _check_pairs(grippers, n: int, closed: bool = False) -> list[tuple[int, int]]:
@@ -213,6 +219,25 @@ class ShapeController:
         ``[v_x, v_y]`` for law (11) or ``(n_e, 3)`` rows ``[v_x, v_y, omega]``
         for law (13).
         """
+        lean = self._lean
+        if (
+            lean is not None and type(q_s) is _ND and type(q_sd) is _ND
+            and q_s.dtype is q_sd.dtype is _F64 and q_s.shape == q_sd.shape == lean[1]
+        ):  # the common, valid input: the lean path of _lean_parts
+            e = (q_s - q_sd).ravel()
+            if lean[0] == 11:
+                if math.isfinite(sum(e.tolist())):
+                    return lean[2].dot(e)
+            elif type(gripper_poses) is _ND and gripper_poses.dtype is _F64 and gripper_poses.shape == (1, 3):
+                f0, f1, fa, fb = lean[2].dot(e).tolist()
+                (x, y, beta), = gripper_poses.tolist()
+                if math.isfinite(f0 + f1 + fa + fb + x + y + beta):  # F e is finite iff e is
+                    _, _, _, pa0, pa1, pb0, pb1, aa, ab2, bb, tol = lean
+                    sn, cs = math.sin(beta), math.cos(beta)
+                    den = sn * sn * aa - sn * cs * ab2 + cs * cs * bb  # r'.r'
+                    if den > tol:
+                        w = (sn * fa - cs * fb) / den
+                        return np.array(((f0 - (sn * pa0 - cs * pb0) * w, f1 - (sn * pa1 - cs * pb1) * w, w),))
         e = self.error(q_s, q_sd)
         if self._pinv is not None:
             if self._kpinv is None:
@@ -244,3 +269,53 @@ class ShapeController:
         J[:, :, :2] = A
         J[:, :, 2] = B[:, :, 0] * np.sin(b) - B[:, :, 1] * np.cos(b)
         return J.reshape(A.shape[0], 3 * ne)
+
+
+    def _lean_parts(self) -> tuple | None:
+        """Constant parts of the lean path of :meth:`velocity` (eqs. 11 and 13).
+
+        The per-step cost of the offline method is a few operations on
+        constant matrices; for valid float arrays :meth:`velocity` does only
+        those, and anything else (other array types or shapes, a non-finite
+        entry, several pose grippers, a gain matrix for law (13), a J_sp near
+        rank deficiency) takes the general, fully checked path, with the same
+        result.
+
+        Law (11): ``v = (-k J_sg^+) e_s``, the constant matrix formed here.
+
+        Law (13), one gripper: J_sp(beta) = [T | r(beta)] (eq. 12), whose
+        translation columns ``T = J1 + J2`` are constant and whose rotation
+        column is ``r = (l_g/2)(J1 - J2)(sin beta, -cos beta)^T = sin(beta) a
+        - cos(beta) b``. The least-squares solution of ``J_sp x = e`` splits:
+        with ``a', b'`` the parts of ``a, b`` orthogonal to range(T) and ``r' =
+        sin(beta) a' - cos(beta) b'``, the rotation is ``w = r'.e / r'.r'`` and
+        the translation ``T^+ (e - r w)``. One constant 4 x m matrix
+        ``F = [T^+; a'^T; b'^T]`` applied to e, and a few scalars, give
+        ``J_sp^+ e`` (exactly, when J_sp has full column rank, which the test
+        ``r'.r' > 1e-12 (a.a + b.b)`` guards, a.a + b.b >= r.r; below it the
+        SVD path runs).
+        """
+        shape = (len(self.servoed), 2)
+        if self.law == 11:
+            K = -self.gain @ np.linalg.pinv(self.J_sg)
+            return (11, shape, K.reshape(-1, 2, K.shape[1]))  # K.dot(e) has shape (n_g, 2)
+        g = self.gain
+        if len(self.grippers) != 1 or self.J_sg.shape[0] < 3 or not np.array_equal(g, g[0, 0] * np.eye(3)):
+            return None
+        k = float(g[0, 0])
+        J1, J2 = self.J_sg[:, 0:2], self.J_sg[:, 2:4]
+        T = J1 + J2
+        half = 0.5 * float(self.grip_lengths[0])
+        a, b = half * (J1[:, 0] - J2[:, 0]), half * (J1[:, 1] - J2[:, 1])
+        sv = np.linalg.svd(T, compute_uv=False)
+        if not sv[-1] > 1e-10 * sv[0]:
+            return None
+        Tp = np.linalg.pinv(T)
+        pa, pb = Tp @ a, Tp @ b
+        a1, b1 = a - T @ pa, b - T @ pb  # the parts orthogonal to range(T)
+        # the gain is folded in: F e = -k [T^+ e; a'.e; b'.e], so w below is -k times the rotation
+        F = np.ascontiguousarray(-k * np.vstack([Tp, a1, b1]))
+        return (
+            13, shape, F, float(pa[0]), float(pa[1]), float(pb[0]), float(pb[1]),
+            float(a1 @ a1), 2.0 * float(a1 @ b1), float(b1 @ b1), 1e-12 * float(a @ a + b @ b),
+        )

@@ -10,24 +10,28 @@ For each, one control step is timed at a deformed shape (an ARAP equilibrium
 with the grippers moved):
 
 * ASAP: ``velocity(q_s, q_sd[, poses])`` with the constant J_sg of eq. (9),
-  computed once before the loop (law (11): one small matrix-vector product;
-  law (13): J_sp = J_sg J_gp(beta) and its pseudo-inverse, eq. (13));
+  computed once before the loop (law (11): one small matrix-vector product
+  with the constant -k J_sg^+; law (13): J_sp^+ e with J_sp = J_sg J_gp(beta)
+  from one constant 4 x m matrix and a few scalars, see
+  ``ShapeController._lean_parts``);
 * online ARAP (:class:`asap.baselines.OnlineARAPController`):
   ``observe(shape)`` (the Schur complement of the ARAP Hessian at the sensed
   shape, banded Cholesky, O(n)) then ``velocity(...)``.
 
 Each is timed with ``timeit`` (best of several repeats of many calls) at
 n = 50, 200 and 1000, and the ratio online / ASAP is printed with whether
-ASAP is at least 100 times cheaper per step. A third column, "core", times
-a lean implementation of the same arithmetic (no input validation; law (13)
-by the normal equations of J_sp, which has full column rank here), to show
-how much of the measured ASAP step is the law and how much is overhead.
+ASAP is at least 100 times cheaper per step. Two more columns: "general",
+the same controller with the lean path off (every input checked, J^+ e by an
+SVD: what non-array inputs cost), and "floor", the lean path's arithmetic
+with no input checks at all (a handful of NumPy calls: the least a
+NumPy implementation of the law can cost).
 
 Run:  python benchmarks/bench_controllers.py
 """
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -101,37 +105,42 @@ def measure(n: int, law: int):
         online.observe(q)
         online.velocity(q_s, q_sd, poses)
 
-    # the arithmetic of the law alone, without input checks: law (11) applies the
-    # constant matrix -k J_sg^+ to e_s; law (13) assembles J_sp(beta) from its constant
-    # parts (only the rotation column depends on beta) and solves the normal equations
-    # (J_sp has full column rank here, so this is J_sp^+ e_s)
-    e = (q_s - q_sd).ravel()
-    if law == 11:
-        K = -np.linalg.pinv(asap_ctrl.J_sg)
+    # the same controller with its lean path switched off: every input checked, J^+ e by SVD
+    general = asap.ShapeController(rest, **kw)
+    general._lean = None
 
-        def core_step():
-            K @ (q_s - q_sd).ravel()
+    def general_step():
+        general.velocity(q_s, q_sd, poses)
+
+    # the floor: the lean path's arithmetic alone, with no input checks at all
+    e = (q_s - q_sd).ravel()
+    lean = asap_ctrl._lean
+    if law == 11:
+        K3 = lean[2]
+
+        def floor_step():
+            K3.dot((q_s - q_sd).ravel())
 
     else:
-        J1, J2 = asap_ctrl.J_sg[:, 0:2], asap_ctrl.J_sg[:, 2:4]
-        T, R = J1 + J2, 0.5 * asap_ctrl.grip_lengths[0] * (J1 - J2)
-        Jsp = np.empty((len(e), 3))
-        Jsp[:, :2] = T
-        beta = float(poses[0, 2])
+        F, pa0, pa1, pb0, pb1, aa, ab2, bb = lean[2:10]
+        sin, cos = math.sin, math.cos
 
-        def core_step():
-            Jsp[:, 2] = R @ (np.sin(beta), -np.cos(beta))
-            np.linalg.solve(Jsp.T @ Jsp, Jsp.T @ (q_s - q_sd).ravel())
+        def floor_step():
+            f0, f1, fa, fb = F.dot((q_s - q_sd).ravel()).tolist()
+            beta = poses.item(2)
+            sn, cs = sin(beta), cos(beta)
+            w = (sn * fa - cs * fb) / (sn * sn * aa - sn * cs * ab2 + cs * cs * bb)
+            return np.array(((f0 - (sn * pa0 - cs * pb0) * w, f1 - (sn * pa1 - cs * pb1) * w, w),))
 
-        core_step()
-        assert np.allclose(-np.linalg.solve(Jsp.T @ Jsp, Jsp.T @ e), v_a.ravel())
-    if law == 11:
-        assert np.allclose(K @ e, v_a.ravel())
+        assert np.allclose(floor_step(), v_a)
+    assert np.allclose(general.velocity(q_s, q_sd, poses), v_a, rtol=1e-9, atol=1e-12)
+    assert np.allclose(-(asap_ctrl.gain @ np.linalg.pinv(asap_ctrl.jacobian(poses)) @ e), v_a.ravel())
 
     t_a, n_a = best_us(asap_step)
-    t_c, _ = best_us(core_step)
+    t_g, _ = best_us(general_step)
+    t_f, _ = best_us(floor_step)
     t_o, n_o = best_us(online_step)
-    return t_a, n_a, t_c, t_o, n_o
+    return t_a, n_a, t_g, t_f, t_o, n_o
 
 
 def main() -> int:
@@ -139,18 +148,19 @@ def main() -> int:
     print(f"numpy {np.__version__}, python {sys.version.split()[0]}, {os.cpu_count()} cores")
     print(f"uptime: {load}")
     print(f"per-step controller cost, best of {REPEATS} repeats; 2 servoed points")
-    print("ASAP = ShapeController.velocity; core = the law's arithmetic alone (no input checks)")
-    print(f"{'n':>5} {'law':>4} {'ASAP [us]':>10} {'(calls)':>8} {'core [us]':>10} {'online ARAP [us]':>17} "
-          f"{'(calls)':>8} {'online/ASAP':>12} {'online/core':>12}  ASAP >= {GOAL:.0f}x cheaper?")
+    print("ASAP = ShapeController.velocity; general = the same with its lean path off (checks + SVD);")
+    print("floor = the lean path's arithmetic alone, no input checks")
+    print(f"{'n':>5} {'law':>4} {'ASAP [us]':>10} {'(calls)':>8} {'general [us]':>13} {'floor [us]':>11} "
+          f"{'online ARAP [us]':>17} {'(calls)':>8} {'online/ASAP':>12} {'online/floor':>13}  ASAP >= {GOAL:.0f}x cheaper?")
     verdict = {}
     for n in (50, 200, 1000):
         for law in (11, 13):
-            t_a, n_a, t_c, t_o, n_o = measure(n, law)
+            t_a, n_a, t_g, t_f, t_o, n_o = measure(n, law)
             ratio = t_o / t_a
             ok = ratio >= GOAL
             verdict[(n, law)] = ok
-            print(f"{n:>5} {law:>4} {t_a:>10.1f} {n_a:>8} {t_c:>10.1f} {t_o:>17.1f} {n_o:>8} {ratio:>12.0f} "
-                  f"{t_o / t_c:>12.0f}  {'yes' if ok else 'NO'}")
+            print(f"{n:>5} {law:>4} {t_a:>10.1f} {n_a:>8} {t_g:>13.1f} {t_f:>11.1f} {t_o:>17.1f} {n_o:>8} "
+                  f"{ratio:>12.0f} {t_o / t_f:>13.0f}  {'yes' if ok else 'NO'}")
     for law in (11, 13):
         print(f"goal at n = 50, law ({law}): {'met' if verdict[(50, law)] else 'NOT met'}")
     print(f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")

@@ -295,3 +295,85 @@ def test_pose_feature_law_11_converges_to_a_reachable_pose():
         errs.append(np.linalg.norm(ctrl.error(q_s, target)))
         q_g = q_g + 0.2 * ctrl.velocity(q_s, target)
     assert errs[0] > 0.01 and errs[-1] < 1e-9
+
+
+# --------------------------------------------------------------------------
+# the lean per-step path of velocity() against the plain pseudo-inverse
+# --------------------------------------------------------------------------
+
+
+def _reference_velocity(ctrl, q_s, q_sd, poses=None):
+    """-K J^+ e from the public pieces, with numpy's own pinv (no lean path involved)."""
+    J = ctrl.jacobian(poses)
+    e = (np.asarray(q_s, float) - np.asarray(q_sd, float)).ravel()
+    return -(ctrl.gain @ (np.linalg.pinv(J) @ e))
+
+
+@pytest.mark.parametrize("servoed", [[4, 9], [3, 7, 10], [2, 5, 8, 11]])
+@pytest.mark.parametrize("law", [11, 13])
+@pytest.mark.parametrize("gain", [0.7, "diag"])
+def test_lean_velocity_equals_the_pseudo_inverse_law(servoed, law, gain):
+    rest = _curved(14)
+    kw = dict(gripped=[0, 13]) if law == 11 else dict(grippers=[(12, 13)], anchored=[0, 1])
+    size = 4 if law == 11 else 3
+    g = np.linspace(0.5, 1.5, size) if gain == "diag" else gain
+    ctrl = asap.ShapeController(rest, servoed, gain=g, **kw)
+    if law == 11 or gain != "diag":
+        assert ctrl._lean is not None  # the set-ups the lean path is for
+    rng = np.random.default_rng(len(servoed) + law)
+    for _ in range(50):
+        q_s = rest[servoed] + 0.1 * rng.standard_normal((len(servoed), 2))
+        q_sd = rest[servoed] + 0.1 * rng.standard_normal((len(servoed), 2))
+        poses = None if law == 11 else rng.normal(size=(1, 3)) * [0.5, 0.5, 4.0]
+        v = ctrl.velocity(q_s, q_sd, poses)
+        assert v.shape == ((2, 2) if law == 11 else (1, 3))
+        np.testing.assert_allclose(v.ravel(), _reference_velocity(ctrl, q_s, q_sd, poses), rtol=1e-9, atol=1e-12)
+        # other valid spellings of the same input (lists, flat stacking) take the checked path: same answer
+        v2 = ctrl.velocity(q_s.tolist(), q_sd.ravel(), None if poses is None else poses.tolist())
+        np.testing.assert_allclose(v2, v, rtol=1e-9, atol=1e-13)
+
+
+def test_lean_velocity_rejects_what_the_checked_path_rejects():
+    rest = _curved(14)
+    for kw, poses in ((dict(gripped=[0, 13]), None), (dict(grippers=[(12, 13)], anchored=[0, 1]), np.zeros((1, 3)))):
+        ctrl = asap.ShapeController(rest, [4, 9], **kw)
+        q = rest[[4, 9]].copy()
+        for bad in (np.nan, np.inf, -np.inf):
+            b = q.copy()
+            b[1, 0] = bad
+            with pytest.raises(ValueError, match="NaN or infinite"):
+                ctrl.velocity(b, q, poses)
+            with pytest.raises(ValueError, match="NaN or infinite"):
+                ctrl.velocity(q, b, poses)
+        with pytest.raises(ValueError, match="must hold 2 points"):
+            ctrl.velocity(q[:1], q[:1], poses)
+        if poses is not None:
+            for k in range(3):
+                p = poses.copy()
+                p[0, k] = np.nan
+                with pytest.raises(ValueError, match="NaN or infinite"):
+                    ctrl.velocity(q, q, p)
+            with pytest.raises(ValueError, match="shape"):
+                ctrl.velocity(q, q, np.zeros((2, 3)))
+
+
+def test_lean_law_13_falls_back_when_the_rotation_column_is_in_the_translation_span():
+    # a J_sg whose rotation columns a, b lie in range(T): J_sp is rank 2 for every beta,
+    # so J_sp^+ is the minimum-norm pseudo-inverse, which the SVD path must give
+    rest = _curved(14)
+    ctrl = asap.ShapeController(rest, [4, 9], grippers=[(12, 13)], anchored=[0, 1], gain=0.8)
+    rng = np.random.default_rng(3)
+    T = rng.standard_normal((4, 2))
+    D = T @ rng.standard_normal((2, 2))  # J1 - J2 in range(T)
+    ctrl.J_sg = np.hstack([(T + D) / 2, (T - D) / 2])
+    ctrl._pose_parts = None
+    ctrl._lean = ctrl._lean_parts()
+    assert ctrl._lean is not None
+    q_s, q_sd = rest[[4, 9]], rest[[4, 9]] + 0.05
+    for beta in (0.0, 0.7, -2.0):
+        poses = np.array([[0.1, 0.2, beta]])
+        J = ctrl.jacobian(poses)
+        assert np.linalg.matrix_rank(J) == 2
+        np.testing.assert_allclose(
+            ctrl.velocity(q_s, q_sd, poses).ravel(), _reference_velocity(ctrl, q_s, q_sd, poses), rtol=1e-8, atol=1e-12
+        )
