@@ -14,6 +14,8 @@ from .jacobian import (
     partition,
     point_pose,
     point_pose_jacobian,
+    points_at,
+    rod_points,
     servo_jacobian,
     wrap_angle,
 )
@@ -54,6 +56,8 @@ __all__ = [
     "partition",
     "point_pose",
     "point_pose_jacobian",
+    "points_at",
+    "rod_points",
     "rod_length",
     "servo_jacobian",
     "simulate",

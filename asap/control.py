@@ -67,6 +67,12 @@ class ShapeController:
     ``(i, i+1)`` (the paper's experiments 1-3), whose Jacobian
     :func:`asap.point_pose_jacobian` is composed with J_sg (and J_gp); its
     target is then a length-3 ``[x, y, beta]``.
+
+    ``weights`` (position feature only), a ``(p, n_s)`` matrix W, servoes
+    ``p`` points that are fixed linear combinations of the servoed nodes,
+    ``W @ q_s`` (e.g. markers between two nodes: :func:`asap.rod_points`);
+    the targets are then ``(p, 2)``, the error is ``W q_s - p_d`` and the
+    Jacobian ``(W kron I_2) J_sg``.
     """
 
     def __init__(
@@ -79,6 +85,7 @@ class ShapeController:
         gain=1.0,
         closed: bool = False,
         feature: str = "position",
+        weights=None,
     ) -> None:
         self.rest = as_rest(rest, closed)
         self.closed = bool(closed)
@@ -107,6 +114,8 @@ class ShapeController:
                 "a pose feature is measured from two adjacent servoed nodes (i, i+1); "
                 f"got servoed = {self.servoed}"
             )
+        self.weights = None if weights is None else self._check_weights(weights, len(self.servoed), feature)
+        self._Wk = None if weights is None else np.kron(self.weights, np.eye(2))
         check_pinned(self.rest, self.gripped + self.anchored)
         self.A = asap_matrix(self.rest, closed)
         ng2 = 2 * len(self.gripped)
@@ -119,12 +128,41 @@ class ShapeController:
             size = 3 * len(self.grippers)
         else:
             size = ng2
-        self._pinv = np.linalg.pinv(self.J_sg) if (self.law == 11 and feature == "position") else None
+        if self.law == 11 and feature == "position":
+            self._pinv = np.linalg.pinv(self.J_sg if self._Wk is None else self._Wk @ self.J_sg)
+        else:
+            self._pinv = None
         self.gain = _gain_matrix(gain, size, "the stacked gripper velocities")
         self._kpinv = None
         self._pose_parts = None
         #: constant parts of the lean path of :meth:`velocity` (None: not applicable)
-        self._lean = self._lean_parts() if type(self) is ShapeController and feature == "position" else None
+        lean = type(self) is ShapeController and feature == "position" and weights is None
+        self._lean = self._lean_parts() if lean else None
+
+    @staticmethod
+    def _check_weights(weights, n_s: int, feature: str) -> np.ndarray:
+        if feature != "position":
+            raise ValueError("weights combine servoed node positions into points: use them with feature='position'")
+        try:
+            W = np.array(weights, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError("weights must be a (p, n_s) matrix of numbers") from exc
+        if W.ndim != 2 or W.shape[1] != n_s or W.shape[0] == 0:
+            raise ValueError(
+                f"weights must be a (p, {n_s}) matrix, one row per servoed point and one column per "
+                f"servoed node; got shape {np.shape(weights)}"
+            )
+        if not np.all(np.isfinite(W)):
+            raise ValueError("weights contain a NaN or infinite entry")
+        if np.any(~W.any(axis=1)):
+            raise ValueError("a row of weights is all zero: that point is not on the rod")
+        return W
+
+    def points(self, q_s) -> np.ndarray:
+        """The servoed points ``(p, 2)`` from the servoed node positions: ``W @ q_s``
+        with ``weights``, else ``q_s`` itself."""
+        q = self._servoed(q_s)
+        return q.copy() if self.weights is None else self.weights @ q
 
     @staticmethod
     def _check_pairs(grippers, n: int, closed: bool = False) -> list[tuple[int, int]]:
@@ -172,8 +210,10 @@ class ShapeController:
 
     @property
     def n_features(self) -> int:
-        """Length of the error vector: 2 per servoed node, or 3 for a pose."""
-        return 3 if self.feature == "pose" else 2 * len(self.servoed)
+        """Length of the error vector: 2 per servoed node (or point, with ``weights``), or 3 for a pose."""
+        if self.feature == "pose":
+            return 3
+        return 2 * (len(self.servoed) if self.weights is None else len(self.weights))
 
     def _servoed(self, q_s, name: str = "servoed positions q_s") -> np.ndarray:
         # fast path for the common, valid input; as_points explains anything else
@@ -183,8 +223,9 @@ class ShapeController:
         return as_points(q_s, name, n=len(self.servoed))
 
     def error(self, q_s, q_sd) -> np.ndarray:
-        """The servoing error: eq. (10) ``e_s = q_s - q_sd`` (flattened), or for a
-        pose feature ``[x - x_d, y - y_d, wrap(beta - beta_d)]`` (error_beta of Sect. V-B)."""
+        """The servoing error: eq. (10) ``e_s = q_s - q_sd`` (flattened; ``W q_s - q_sd``
+        with ``weights``), or for a pose feature ``[x - x_d, y - y_d, wrap(beta - beta_d)]``
+        (error_beta of Sect. V-B)."""
         q = self._servoed(q_s)
         if self.feature == "pose":
             t = np.asarray(q_sd, dtype=float).ravel()
@@ -193,6 +234,9 @@ class ShapeController:
             e = point_pose(q[0], q[1]) - t
             e[2] = wrap_angle(e[2])
             return e
+        if self.weights is not None:
+            t = as_points(q_sd, "targets q_sd (one per servoed point)", n=len(self.weights))
+            return (self.weights @ q - t).ravel()
         return (q - self._servoed(q_sd, "targets q_sd")).ravel()
 
     def jacobian(self, gripper_poses=None, q_s=None) -> np.ndarray:
@@ -203,6 +247,8 @@ class ShapeController:
             if gripper_poses is None:
                 raise ValueError("law (13) needs gripper_poses, the (n_e, 3) array of [x, y, beta]")
             J = J @ self.gripper_poses_jacobian(gripper_poses)
+        if self._Wk is not None:
+            J = self._Wk @ J
         if self.feature == "pose":
             if q_s is None:
                 raise ValueError("a pose feature's Jacobian depends on the servoed positions q_s")
@@ -243,7 +289,7 @@ class ShapeController:
             if self._kpinv is None:
                 self._kpinv = -self.gain @ self._pinv  # the constant matrix of law (11)
             v = self._kpinv @ e
-        elif self.law == 13 and self.feature == "position" and type(self) is ShapeController:
+        elif self.law == 13 and self.feature == "position" and self._Wk is None and type(self) is ShapeController:
             v = -self.gain @ _pinv_apply(self._pose_jacobian(gripper_poses), e)
         else:
             v = -self.gain @ (np.linalg.pinv(self.jacobian(gripper_poses, q_s)) @ e)

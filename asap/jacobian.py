@@ -284,3 +284,49 @@ def point_pose_jacobian(q_i, q_j) -> np.ndarray:
 def wrap_angle(a):
     """Angle(s) wrapped to ``[-pi, pi)`` (for angular errors such as error_beta)."""
     return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _fractional(at, n: int) -> tuple[np.ndarray, np.ndarray]:
+    a = np.atleast_1d(np.asarray(at, dtype=float))
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"give the points' positions as a non-empty list of fractional node indices, got {at!r}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("a point position (fractional node index) is NaN or infinite")
+    if a.min() < 0 or a.max() > n - 1:
+        raise ValueError(f"a point position must lie on the rod, between node 0 and node {n - 1}; got {a.tolist()}")
+    i = np.minimum(np.floor(a).astype(int), n - 2)
+    return i, a - i
+
+
+def rod_points(at, n: int) -> tuple[list[int], np.ndarray]:
+    """Points along the rod between nodes: the nodes to sense and the weights that give the points.
+
+    A point at the fractional node index ``a = i + t`` (0-based, 0 <= t < 1)
+    lies on the segment from node i to node i+1, ``p = (1 - t) q_i + t q_{i+1}``:
+    a marker measured through its two closest nodes (Sect. V-B), anywhere along
+    the rod, not only at a node. Returns ``(servoed, weights)``: the sorted
+    nodes involved (one node for an integral ``a``) and the ``(len(at),
+    len(servoed))`` matrix W with ``points = W @ q[servoed]``, for
+    ``ShapeController(..., servoed=servoed, weights=W)``: the error (10)
+    becomes ``W q_s - p_d`` and the Jacobian (9) ``(W kron I_2) J_sg``.
+    """
+    if int(n) < 2:
+        raise ValueError(f"a rod has at least 2 nodes, got n = {n!r}")
+    i, t = _fractional(at, int(n))
+    terms = [[(int(k), 1.0 - tk), (int(k) + 1, tk)] for k, tk in zip(i, t)]
+    terms = [[(node, w) for node, w in pt if w > 0] for pt in terms]
+    nodes = sorted({node for pt in terms for node, _ in pt})
+    col = {k: c for c, k in enumerate(nodes)}
+    W = np.zeros((len(terms), len(nodes)))
+    for r, pt in enumerate(terms):
+        for node, w in pt:
+            W[r, col[node]] += w
+    return nodes, W
+
+
+def points_at(shape, at) -> np.ndarray:
+    """Positions ``(len(at), 2)`` of the rod points at fractional node indices ``at``
+    (linear between the two closest nodes, as :func:`rod_points`); integral indices give the nodes."""
+    q = as_points(shape, "shape", min_nodes=2)
+    i, t = _fractional(at, len(q))
+    return (1.0 - t)[:, None] * q[i] + t[:, None] * q[i + 1]

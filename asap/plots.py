@@ -33,6 +33,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ._checks import as_points
+from .jacobian import points_at
 from .simulate import Record
 
 SERVOED = dict(marker="o", ls="none", color="tab:green", ms=5, zorder=4)
@@ -160,6 +161,11 @@ def _velocity_times(record: Record) -> np.ndarray:
     return np.asarray(record.t)[~last]
 
 
+def _servoed_points(q: np.ndarray, servoed) -> np.ndarray:
+    """The servoed nodes, or the rod points at fractional node indices (:func:`asap.points_at`)."""
+    return points_at(q, servoed)
+
+
 def _per_stage(value, n_stages: int):
     """Read ``value`` as one entry per stage (a list/tuple of ``n_stages`` array-likes) or as one shared value."""
     if isinstance(value, (list, tuple)) and len(value) == n_stages and all(np.ndim(v) >= 1 for v in value):
@@ -210,7 +216,8 @@ def plot_shape(
     """Draw one rod shape with its servoed, gripped and anchored nodes and the targets.
 
     The xy panels of Fig. 3 (Sect. V-A) and Figs 5-10 (Sect. V-B): the rod
-    as a polyline; servoed nodes as small solid green circles; ``targets``
+    as a polyline; servoed nodes (or points at fractional node indices, see
+    :func:`asap.points_at`) as small solid green circles; ``targets``
     (``(k, 2)``, the flat stacking ``[x1, y1, ...]``, or a pose target
     ``[x, y, beta]``) as small red hollow circles; ``target_angles`` (one per
     target, radians) as a short red segment through each target (Figs 5-7);
@@ -228,7 +235,7 @@ def plot_shape(
     if gripped is not None and len(gripped):
         ax.plot(*q[list(gripped)].T, alpha=alpha, **GRIPPED)[0].set_gid("gripped")
     if servoed is not None and len(servoed):
-        ax.plot(*q[list(servoed)].T, alpha=alpha, **SERVOED)[0].set_gid("servoed")
+        ax.plot(*_servoed_points(q, servoed).T, alpha=alpha, **SERVOED)[0].set_gid("servoed")
     pts, ang = _split_targets(targets, target_angles)
     if pts is not None:
         ax.plot(pts[:, 0], pts[:, 1], alpha=alpha, **TARGET)[0].set_gid("targets")
@@ -514,9 +521,11 @@ def animate(
         k = st[i]
         q = record.shapes[i]
         rod.set_data(q[:, 0], q[:, 1])
-        for line, nodes in ((anc, anchored), (grp, gripped), (srv, sv[k])):
+        for line, nodes in ((anc, anchored), (grp, gripped)):
             pts = q[list(nodes)] if nodes is not None and len(nodes) else empty
             line.set_data(pts[:, 0], pts[:, 1])
+        pts = _servoed_points(q, sv[k]) if sv[k] is not None and len(sv[k]) else empty
+        srv.set_data(pts[:, 0], pts[:, 1])
         pts, angles = _split_targets(tg[k], ta[k])
         pts = empty if pts is None else pts
         tgt.set_data(pts[:, 0], pts[:, 1])

@@ -377,3 +377,110 @@ def test_lean_law_13_falls_back_when_the_rotation_column_is_in_the_translation_s
         np.testing.assert_allclose(
             ctrl.velocity(q_s, q_sd, poses).ravel(), _reference_velocity(ctrl, q_s, q_sd, poses), rtol=1e-8, atol=1e-12
         )
+
+
+# --------------------------------------------------------------------------
+# points between nodes: rod_points, points_at and weights=
+# --------------------------------------------------------------------------
+
+
+def test_rod_points_and_points_at_interpolate_between_the_two_closest_nodes():
+    q = np.random.default_rng(0).standard_normal((12, 2))
+    at = [2.25, 5.0, 7.5, 11.0, 0.0]
+    nodes, W = asap.rod_points(at, 12)
+    assert nodes == [0, 2, 3, 5, 7, 8, 11]
+    expected = np.array([0.75 * q[2] + 0.25 * q[3], q[5], 0.5 * q[7] + 0.5 * q[8], q[11], q[0]])
+    np.testing.assert_allclose(W @ q[nodes], expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(asap.points_at(q, at), expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(W.sum(axis=1), 1.0)  # each point is on the segment between its nodes
+    # two points on one segment share its nodes
+    nodes2, W2 = asap.rod_points([3.2, 3.7], 12)
+    assert nodes2 == [3, 4] and W2.shape == (2, 2)
+
+
+@pytest.mark.parametrize(
+    "at, match",
+    [([], "non-empty"), ([1.0, np.nan], "NaN"), ([-0.1], "on the rod"), ([11.5], "on the rod"), ([[1.0, 2.0]], "list")],
+)
+def test_rod_points_rejects_bad_positions(at, match):
+    with pytest.raises(ValueError, match=match):
+        asap.rod_points(at, 12)
+    with pytest.raises(ValueError, match=match):
+        asap.points_at(np.zeros((12, 2)) + np.arange(12)[:, None], at)
+
+
+def test_weighted_points_jacobian_is_the_derivative_of_the_points():
+    rest = _curved(16)
+    at = [4.3, 8.0, 10.6]
+    nodes, W = asap.rod_points(at, 16)
+    gripped = [0, 15]
+    ctrl = asap.ShapeController(rest, nodes, gripped=gripped, weights=W)
+    plant = asap.ASAPRod(rest, gripped)
+    q_g = rest[gripped] + [[0.05, -0.02], [-0.1, 0.07]]
+
+    def points(x):
+        return asap.points_at(plant.equilibrium(x.reshape(-1, 2)), at).ravel()
+
+    J_fd = central_difference(points, q_g.ravel(), 1e-6)
+    np.testing.assert_allclose(ctrl.jacobian(), J_fd, rtol=1e-6, atol=1e-8)
+    assert ctrl.n_features == 6 and ctrl.sensed_nodes == len(nodes)
+    q = plant.equilibrium(q_g)
+    np.testing.assert_allclose(ctrl.points(q[nodes]), asap.points_at(q, at))
+    np.testing.assert_allclose(ctrl.error(q[nodes], asap.points_at(rest, at)), (asap.points_at(q, at) - asap.points_at(rest, at)).ravel())
+
+
+def test_law_11_servoes_points_between_nodes_at_the_exact_rate():
+    # two points between nodes, two position grippers: J is 4 x 4 and invertible, so on the
+    # linear ASAP plant the error of the points shrinks by exactly (1 - k dt) per step
+    rest = _curved(16)
+    at = [5.4, 9.7]
+    nodes, W = asap.rod_points(at, 16)
+    k, dt = 1.5, 0.1
+    ctrl = asap.ShapeController(rest, nodes, gripped=[0, 15], gain=k, weights=W)
+    plant = asap.ASAPRod(rest, [0, 15])
+    target = asap.points_at(rest, at) + [[0.03, -0.05], [-0.04, 0.02]]
+    q_g = rest[[0, 15]].copy()
+    errs = []
+    for _ in range(30):
+        q = plant.equilibrium(q_g)
+        errs.append(np.linalg.norm(asap.points_at(q, at) - target))
+        q_g = q_g + dt * ctrl.velocity(q[nodes], target)
+    np.testing.assert_allclose(np.array(errs[1:]) / np.array(errs[:-1]), 1 - k * dt, rtol=1e-8)
+
+
+@pytest.mark.parametrize("at", [[17.25], [12.5, 21.8]])
+def test_law_13_servoes_points_between_nodes_on_the_arap_rod(at):
+    # a target made by the plant itself (an equilibrium with the gripper moved and turned);
+    # the ASAP Jacobian is not the ARAP one, so the error shrinks fast, then slowly
+    rest = asap.straight_rod(30, 0.6, angle=np.pi / 2)
+    nodes, W = asap.rod_points(at, 30)
+    ctrl = asap.ShapeController(rest, nodes, grippers=[(28, 29)], anchored=[0, 1], weights=W)
+    plant = asap.ARAPRod(rest, [0, 1, 28, 29])
+    # a reachable target: the points of an equilibrium with the gripper moved and turned
+    pose = asap.gripper_pose(rest[28], rest[29]) + [0.03, -0.02, 0.2]
+    seg = 0.6 / 29
+    goal = plant.equilibrium(np.vstack([rest[[0, 1]], asap.gripped_nodes_from_pose(pose, seg)]))
+    target = asap.points_at(goal, at)
+    plant.reset()
+    rec = asap.simulate(ctrl, plant, target, dt=0.1, steps=400, tol=1e-5)
+    assert rec.errors.shape[1] == 2 * len(at)
+    pe = rec.point_errors().max(axis=1)
+    assert pe[0] > 0.05 and pe[-1] < 3e-4 and pe[-1] < pe[0] / 200, pe[[0, -1]]
+    np.testing.assert_allclose(asap.points_at(rec.shapes[-1], at), target, atol=3e-4)
+
+
+def test_weights_are_checked():
+    rest = _curved(16)
+    nodes, W = asap.rod_points([4.5, 9.5], 16)
+    kw = dict(gripped=[0, 15])
+    with pytest.raises(ValueError, match=r"\(p, 4\) matrix"):
+        asap.ShapeController(rest, nodes, weights=W[:, :3], **kw)
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        asap.ShapeController(rest, nodes, weights=np.where(W > 0, np.nan, 0.0), **kw)
+    with pytest.raises(ValueError, match="all zero"):
+        asap.ShapeController(rest, nodes, weights=np.vstack([W, np.zeros(4)]), **kw)
+    with pytest.raises(ValueError, match="feature='position'"):
+        asap.ShapeController(rest, [4, 5], weights=[[0.5, 0.5]], feature="pose", **kw)
+    ctrl = asap.ShapeController(rest, nodes, weights=W, **kw)
+    with pytest.raises(ValueError, match="must hold 2 points"):
+        ctrl.velocity(rest[nodes], rest[nodes])  # one target per point, not per node
