@@ -10,6 +10,7 @@ are recomputed from node positions by hand.
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -98,14 +99,16 @@ def test_stored_geometry_reproduces_the_initial_values(number):
         assert np.hypot(*(pos - e.initial_array[0, :2])) < tol_pos
         assert abs(asap.wrap_angle(ang - e.initial_array[0, 2])) < tol_ang
     else:
-        dist = np.hypot(*(q[s] - e.initial_array).T)
+        # a point at a fractional index lies on the segment between its two closest nodes
+        pts = np.array([(1 - (a - int(a))) * q[int(a)] + (a - int(a)) * q[int(a) + 1] for a in s])
+        dist = np.hypot(*(pts - e.initial_array).T)
         assert dist.max() < tol_pos
     # the rod is not stretched: the paper's s ~ 1 regime
     assert abs(asap.rod_length(q) / geo.length - 1.0) < 5e-3
 
 
-def test_initial_tolerance_is_the_chapter_claim_for_experiments_1_to_5():
-    for k in range(1, 6):
+def test_initial_tolerance_is_the_chapter_claim_for_every_experiment():
+    for k in range(1, 8):
         assert T.INITIAL_TOLERANCE[k] == (2e-3, 0.02)
 
 
@@ -129,6 +132,8 @@ def test_geometry_roles_and_servoed_nodes():
             assert len(geo.servoed) == 2 and geo.servoed[1] == geo.servoed[0] + 1
         else:
             assert len(geo.servoed) == e.n_points and list(geo.servoed) == sorted(geo.servoed)
+            # points between nodes only where nodes cannot fit (experiments 6 and 7)
+            assert geo.between_nodes == (k in (6, 7))
         assert geo.length in set(T.RODS.values())
 
 
@@ -224,8 +229,9 @@ def test_arap_jacobian_matches_the_plants_implicit_derivative():
     q = geo.shape(plant=plant)
     Jq = plant.equilibrium_jacobian()  # (2n, 8): columns x, y of the anchored pair, then the gripped pair
     Jgp = asap.gripper_jacobian(geo.grip[2], geo.segment)
-    rows = np.ravel([[2 * i, 2 * i + 1] for i in geo.servoed])
-    expected = Jq[rows][:, 4:8] @ Jgp
+    nodes, W = asap.rod_points(geo.servoed, geo.n)  # the points between nodes: W @ q[nodes]
+    rows = np.ravel([[2 * i, 2 * i + 1] for i in nodes])
+    expected = np.kron(W, np.eye(2)) @ Jq[rows][:, 4:8] @ Jgp
     J = T.arap_jacobian(geo, e, q, geo.grip)
     np.testing.assert_allclose(J, expected, atol=1e-5 * np.abs(expected).max())
 
@@ -262,3 +268,46 @@ def test_is_robust_detects_a_jump_between_mirror_equilibria():
     assert np.abs(above - below).max() > 0.1
     assert not T.is_robust(e, geo)
     assert all(T.is_robust(T.experiment(k), g) for k, g in T.GEOMETRIES.items())
+
+
+def test_features_and_controller_for_points_between_nodes():
+    e, geo = T.experiment(6), T.GEOMETRIES[6]
+    assert geo.between_nodes
+    q = geo.shape()
+    f = T.features(q, geo.servoed, "position")
+    np.testing.assert_allclose(f, asap.points_at(q, geo.servoed))
+    ctrl = geo.controller("position")
+    nodes, W = asap.rod_points(geo.servoed, geo.n)
+    assert ctrl.servoed == nodes and np.array_equal(ctrl.weights, W)
+    np.testing.assert_allclose(ctrl.error(q[nodes], e.target_vector), (f - e.target_array).ravel(), atol=1e-15)
+    with pytest.raises(ValueError, match="pose"):
+        geo.controller("pose")
+    # integral indices keep the plain node controller
+    g4 = T.GEOMETRIES[4]
+    assert not g4.between_nodes and g4.controller("position").weights is None
+
+
+@pytest.mark.parametrize("number", [6, 7])
+def test_fit_points_recovers_the_stored_set_up_within_two_millimetres(number):
+    # from the node-based fit (which misses Table I by several millimetres), freeing the
+    # points along the rod gives the stored set-up, within 2 mm of Table I
+    e, start = T.experiment(number), T.NODE_FITS[number]
+    assert not start.between_nodes
+    before = T.mismatch(e, start).max()
+    geo, r = T.fit_points(e, start)
+    after = T.mismatch(e, geo).max()
+    assert before > 4e-3 and after < 1e-3, (before, after)
+    assert geo.between_nodes and all(1 + T.MARGIN <= a <= geo.n - 2 - T.MARGIN for a in geo.servoed)
+    assert abs(asap.rod_length(geo.shape()) / geo.length - 1.0) < 1e-3
+    stored = T.GEOMETRIES[number]
+
+    def numbers(g):
+        return np.array([*g.base, g.base_angle, *g.grip, *g.target_grip, *g.servoed])
+
+    np.testing.assert_allclose(numbers(geo), numbers(stored), atol=1e-4)
+    assert T.is_robust(e, stored)
+
+
+def test_fit_points_needs_position_features():
+    with pytest.raises(ValueError, match="position"):
+        T.fit_points(T.experiment(1), T.GEOMETRIES[1])

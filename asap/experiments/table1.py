@@ -13,9 +13,10 @@ are servoed. This module
   a gripper holding the other end pair with its orientation (law (13)), and
   the servoed node indices;
 * reconstructs such a set-up from the table (:func:`fit`, :func:`search`,
-  :func:`search_initial_first`): the quasi-static ARAP equilibrium of the
-  rod must show Table I's initial values, and a gripper pose should exist
-  whose equilibrium shows the target values;
+  :func:`search_initial_first`, :func:`fit_points`): the quasi-static ARAP
+  equilibrium of the rod must show Table I's initial values, and a gripper
+  pose should exist whose equilibrium shows the target values; the servoed
+  points are nodes, or for experiments 6 and 7 points between nodes;
 * stores the set-ups found (:data:`GEOMETRIES`) and replays each experiment
   in closed loop, ARAP plant and ASAP controller (:func:`replay`).
 
@@ -31,7 +32,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..control import ShapeController
-from ..jacobian import gripped_nodes_from_pose, point_pose, wrap_angle
+from ..jacobian import gripped_nodes_from_pose, point_pose, points_at, rod_points, wrap_angle
 from ..model import arap_energy, straight_rod
 from ..rods import ARAPRod
 from ..simulate import Record, simulate
@@ -124,7 +125,9 @@ class Geometry:
     to the higher node index, as in Sect. III-A); ``target_grip`` a gripper
     pose whose equilibrium is closest to the target (the proof that the
     target is reachable, or the best the rod can do). ``servoed`` are the
-    node indices: a pair ``(i, i+1)`` for a pose feature.
+    node indices: a pair ``(i, i+1)`` for a pose feature; for positions they
+    may be fractional, a point between its two closest nodes (a marker
+    anywhere along the rod, :func:`asap.rod_points`).
     """
 
     length: float
@@ -193,26 +196,41 @@ class Geometry:
         pl.reset()
         return pl.equilibrium(self.constrained_positions(grip))
 
+    @property
+    def between_nodes(self) -> bool:
+        """True if a servoed point lies between two nodes (a fractional index)."""
+        return any(float(a) != int(round(float(a))) for a in self.servoed)
+
     def controller(self, feature: str, gain=1.0) -> ShapeController:
-        """The ASAP shape controller of law (13) for this set-up."""
+        """The ASAP shape controller of law (13) for this set-up (points between nodes
+        through ``weights``, :func:`asap.rod_points`)."""
+        if self.between_nodes:
+            if feature != "position":
+                raise ValueError("a pose feature is measured at two adjacent nodes: servoed must be integers")
+            nodes, W = rod_points(self.servoed, self.n)
+            servoed, weights = nodes, W
+        else:
+            servoed, weights = [int(round(float(a))) for a in self.servoed], None
         return ShapeController(
             self.rest,
-            list(self.servoed),
+            servoed,
             grippers=[self.gripper],
             anchored=list(self.anchored),
             gain=gain,
             feature=feature,
+            weights=weights,
         )
 
 
 def features(shape, servoed, feature: str) -> np.ndarray:
-    """What Table I reports, measured on ``shape``: rows ``[x, y, beta]`` (pose) or ``[x, y]``."""
+    """What Table I reports, measured on ``shape``: rows ``[x, y, beta]`` (pose) or ``[x, y]``
+    (positions; a fractional index is a point between its two closest nodes)."""
     q = np.asarray(shape, dtype=float)
     s = list(servoed)
     if feature == "pose":
         return point_pose(q[s[0]], q[s[1]])[None, :]
     if feature == "position":
-        return q[s].copy()
+        return points_at(q, s)
     raise ValueError(f"feature must be 'pose' or 'position', got {feature!r}")
 
 
@@ -349,12 +367,14 @@ class _Evaluator:
         self.weights = {"initial": 1.0, "target": float(target_weight)}
         self.free = np.arange(9) if free is None else np.asarray(free)
         self.x_all = self.pack(geo)
+        if self.free.size and self.free.max() >= self.x_all.size:
+            raise ValueError(f"free indices go up to {self.x_all.size - 1} (9 numbers, then one per servoed point)")
         self._key, self._shapes = None, {}
 
     @staticmethod
     def pack(geo: Geometry) -> np.ndarray:
         tg = geo.grip if geo.target_grip is None else geo.target_grip
-        return np.array([*geo.base, geo.base_angle, *geo.grip, *tg], dtype=float)
+        return np.array([*geo.base, geo.base_angle, *geo.grip, *tg, *geo.servoed], dtype=float)
 
     def unpack(self, x) -> Geometry:
         v = self.x_all.copy()
@@ -365,6 +385,7 @@ class _Evaluator:
             base_angle=float(v[2]),
             grip=tuple(float(a) for a in v[3:6]),
             target_grip=tuple(float(a) for a in v[6:9]),
+            servoed=self.geo.servoed if not np.any(self.free >= 9) else tuple(float(a) for a in v[9:]),
         )
 
     def _eval(self, g: Geometry, warm: bool) -> np.ndarray:
@@ -390,7 +411,7 @@ class _Evaluator:
         if self._key is None or not np.array_equal(self._key, x):
             self.fun(x)
         f0 = self._eval(self.unpack(x), warm=True)
-        steps = np.array([1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4])[self.free]
+        steps = np.r_[[1e-5, 1e-5, 1e-4] * 3, [1e-4] * (self.x_all.size - 9)][self.free]
         J = np.empty((f0.size, x.size))
         for k in range(x.size):
             xk = x.copy()
@@ -412,7 +433,9 @@ def fit(
     ``scipy.optimize.least_squares`` over the anchor (``base``,
     ``base_angle``), the initial gripper pose ``grip`` and the target gripper
     pose ``target_grip`` (or the subset of these nine numbers listed in
-    ``free``, indices into that order). For each state in ``which`` the
+    ``free``, indices into that order; indices 9, 10, ... free the servoed
+    points' positions along the rod, fractional node indices kept within
+    the :data:`MARGIN` of the held pairs). For each state in ``which`` the
     residuals are: the feature mismatch with Table I scaled by 1 mm and
     0.01 rad, the stretch of the rod scaled by 0.2 %, and a weak prior
     (weight :data:`BENDING_WEIGHT` per rad of :func:`bending`) towards the
@@ -426,8 +449,11 @@ def fit(
     """
     ev = _Evaluator(exp, geo, which, free, target_weight)
     x0 = ev.x_all[ev.free]
-    scale = np.array([0.01, 0.01, 0.1] * 3)[ev.free]
-    sol = least_squares(ev.fun, x0, jac=ev.jac, x_scale=scale, max_nfev=max_nfev)
+    scale = np.r_[[0.01, 0.01, 0.1] * 3, [1.0] * (ev.x_all.size - 9)][ev.free]
+    lo = np.r_[[-np.inf] * 9, [1.0 + MARGIN] * (ev.x_all.size - 9)][ev.free]
+    hi = np.r_[[np.inf] * 9, [geo.n - 2.0 - MARGIN] * (ev.x_all.size - 9)][ev.free]
+    x0 = np.clip(x0, lo, hi)
+    sol = least_squares(ev.fun, x0, jac=ev.jac, x_scale=scale, bounds=(lo, hi), max_nfev=max_nfev)
     return ev.unpack(sol.x), ev.fun(sol.x)
 
 
@@ -573,7 +599,7 @@ def search_initial_first(
     max_nfev: int = 60,
     log=None,
 ):
-    """The search for experiments whose initial values no set-up reproduces exactly (6 and 7).
+    """The search for experiments whose initial values no node-based set-up reproduces (6 and 7).
 
     1. Candidates: :func:`candidate_servoed` from the initial distances only,
        gaps down to 7 % shorter than the distance (the fit may compress a
@@ -624,6 +650,34 @@ def search_initial_first(
                 log(f"both {g.servoed} cost {0.5 * float(r @ r):.4g}" + ("" if robust else " (on a branch jump: dropped)"))
     out.sort(key=lambda t: t[0])
     return out
+
+
+def fit_points(
+    exp: Experiment, geo: Geometry, target_weight: float = 0.3, max_nfev: int = 100
+) -> tuple[Geometry, np.ndarray]:
+    """Refit a set-up with the servoed points free to lie between nodes (positions only).
+
+    The markers of the real experiments are wherever they were stuck on the
+    rod; the model measures a point through its two closest nodes
+    (:func:`asap.rod_points`). Starting from ``geo`` (e.g. the best node-based
+    fit of :func:`search_initial_first`), :func:`fit` runs over all nine
+    numbers of the set-up and the points' fractional node indices, on both
+    states, the target's residuals weighted by ``target_weight``; then the
+    target gripper pose alone is refitted (the closest equilibrium to the
+    target for the set-up found). Returns ``(geometry, residuals)`` of the
+    joint fit's cost function at the result.
+    """
+    if exp.feature != "position":
+        raise ValueError("only position features can lie between nodes (a pose is measured at two adjacent nodes)")
+    free = np.arange(9 + exp.n_points)
+    g, _ = fit(exp, geo, free=free, target_weight=target_weight, max_nfev=max_nfev)
+    g, _ = fit(exp, g, which=("target",), free=(6, 7, 8), max_nfev=max_nfev)
+    return g, _joint_residuals(exp, g, target_weight)
+
+
+def _joint_residuals(exp: Experiment, geo: Geometry, target_weight: float) -> np.ndarray:
+    ev = _Evaluator(exp, geo, ("initial", "target"), np.arange(9), target_weight)
+    return ev.fun(ev.x_all[ev.free])
 
 
 # --------------------------------------------------------------------------
@@ -739,19 +793,33 @@ def range_split(controller: ShapeController, shape, grip, target) -> tuple[np.nd
 # the set-ups found
 # --------------------------------------------------------------------------
 
+#: The node-based fits of experiments 6 and 7 that :func:`fit_points` starts from (servoed
+#: points on nodes; they miss Table I's initial values by 4.4 and 5.3 mm, because the points
+#: must then be 17.8 mm apart along the rod or a multiple of that). Experiment 6: the best
+#: candidate of :func:`search_initial_first` (default arguments), numbers rounded to 1e-6.
+#: Experiment 7: that search's best, servoed (14, 22, 29), has cost 87 and an initial rod
+#: stretched by 0.8 %, and refitted by :func:`fit_points` its target lands where two
+#: mirror-image equilibria exchange (:func:`is_robust` fails); the set-up below, servoed
+#: (24, 32, 39), cost 34, unstretched, came from an earlier pass of the same stages (the
+#: target pose fitted alone from the initial one, the joint fit, then the target pose refitted
+#: alone) and cannot be regenerated by one call.
+NODE_FITS: dict[int, Geometry] = {
+    6: Geometry(0.87, "first", base=(-0.006626, 0.22403), base_angle=2.157667,
+                grip=(0.076183, 1.053358, 1.365885), servoed=(18, 24, 31),
+                target_grip=(0.427231, 0.872542, -0.140534)),
+    7: Geometry(0.87, "first", base=(-0.012271, 0.107834), base_angle=2.142574,
+                grip=(0.002333, 0.955866, 1.622388), servoed=(24, 32, 39),
+                target_grip=(-0.165677, 0.889335, 1.493128)),
+}
+
 #: The reconstructed set-up of each experiment (see the chapter "Table I replayed"):
 #: the 0.87 m rod, the clamp below the controlled points (``anchored_end="first"``),
-#: numbers rounded to 1e-6 (m, rad). Experiments 1-5: the best candidate of
-#: :func:`search` (default arguments). Experiments 6-7: no set-up reproduces the
-#: initial values to the millimetre (the servoed points must be nodes, 17.8 mm apart).
-#: Experiment 6: the best candidate of :func:`search_initial_first` (default arguments).
-#: Experiment 7: that search's best, servoed (14, 22, 29), has cost 87 and an initial
-#: rod stretched by 0.8 %; the stored set-up, servoed (24, 32, 39), has cost 34 with the
-#: rod unstretched (0.1 %). It came from an earlier pass of the same stages (the target
-#: pose fitted alone from the initial one, the joint fit, then the target pose refitted
-#: alone); it passes :func:`is_robust`. The local fits of experiments 6 and 7 often end
-#: where two mirror-symmetric equilibria exchange (gripper parallel to the clamp), which
-#: :func:`is_robust` detects.
+#: numbers rounded to 1e-6 (m, rad; fractional node indices). Experiments 1-5: the best
+#: candidate of :func:`search` (default arguments), servoed points on nodes. Experiments 6-7:
+#: :func:`fit_points` (default arguments) from :data:`NODE_FITS`, the three points between
+#: nodes. The local fits of experiments 6 and 7 often end where two mirror-symmetric
+#: equilibria exchange (gripper parallel to the clamp), which :func:`is_robust` detects; the
+#: stored ones pass it.
 GEOMETRIES: dict[int, Geometry] = {
     1: Geometry(0.87, "first", base=(-0.112783, -0.024115), base_angle=0.613869,
                 grip=(0.08338, 0.774255, 1.564561), servoed=(41, 42),
@@ -768,19 +836,15 @@ GEOMETRIES: dict[int, Geometry] = {
     5: Geometry(0.87, "first", base=(0.016089, 0.116265), base_angle=2.651911,
                 grip=(-0.02419, 0.865388, 2.697711), servoed=(29, 39),
                 target_grip=(-0.157136, 0.706421, 0.855756)),
-    6: Geometry(0.87, "first", base=(-0.006626, 0.22403), base_angle=2.157667,
-                grip=(0.076183, 1.053358, 1.365885), servoed=(18, 24, 31),
-                target_grip=(0.427231, 0.872542, -0.140534)),
-    7: Geometry(0.87, "first", base=(-0.012271, 0.107834), base_angle=2.142574,
-                grip=(0.002333, 0.955866, 1.622388), servoed=(24, 32, 39),
-                target_grip=(-0.165677, 0.889335, 1.493128)),
+    6: Geometry(0.87, "first", base=(-0.011714, 0.260603), base_angle=2.077765,
+                grip=(0.006441, 1.098814, 1.87574), servoed=(15.678416, 22.046912, 28.704388),
+                target_grip=(0.444223, 0.78484, -1.542615)),
+    7: Geometry(0.87, "first", base=(-0.004877, 0.109653), base_angle=2.041566,
+                grip=(0.000241, 0.958903, 1.632983), servoed=(24.124849, 31.534188, 38.780259),
+                target_grip=(-0.160407, 0.889747, 1.468921)),
 }
 
 #: How closely the stored set-ups reproduce Table I's initial values: (position [m],
-#: angle [rad]) per point. 2 mm / 0.02 rad for experiments 1-5; for 6 and 7 the bound
-#: the node spacing allows (see :data:`GEOMETRIES`), positions only.
-INITIAL_TOLERANCE: dict[int, tuple[float, float]] = {
-    1: (2e-3, 0.02), 2: (2e-3, 0.02), 3: (2e-3, 0.02), 4: (2e-3, 0.02), 5: (2e-3, 0.02),
-    6: (5e-3, 0.02), 7: (6e-3, 0.02),
-}
+#: angle [rad]) per point, the chapter's claim for every experiment.
+INITIAL_TOLERANCE: dict[int, tuple[float, float]] = {k: (2e-3, 0.02) for k in range(1, 8)}
 
