@@ -103,13 +103,27 @@ class BandedAssembler:
         return la.cho_solve(cf, rhs, check_finite=False)
 
     def lowest_mode(self, H: np.ndarray) -> tuple[float, np.ndarray]:
-        """Lowest eigenvalue and a unit eigenvector (sign fixed: largest entry positive)."""
+        """Lowest eigenvalue and a unit eigenvector, its sign fixed by :func:`fix_sign`."""
         if self.banded:
             w, v = la.eig_banded(H, lower=False, select="i", select_range=(0, 0), check_finite=False)
         else:
             w, v = la.eigh(H, subset_by_index=(0, 0), check_finite=False)
-        v = v[:, 0]
-        return float(w[0]), v * np.sign(v[np.argmax(np.abs(v))])
+        return float(w[0]), fix_sign(v[:, 0])
+
+
+def fix_sign(v: np.ndarray, tie: float = 1e-6) -> np.ndarray:
+    """``v`` or ``-v``, chosen so that its largest entry is positive; of entries within a
+    relative ``tie`` of the largest magnitude, the first one counts.
+
+    The sign is the side a rod buckles to when it escapes a saddle. A buckling mode of
+    a straight rod is mirror-symmetric or antisymmetric about its middle, so several of
+    its largest entries have the same magnitude up to round-off, possibly with opposite
+    signs: taking the very largest would let round-off, which differs between CPUs and
+    BLAS kernels, pick the entry and so the side.
+    """
+    a = np.abs(v)
+    k = int(np.flatnonzero(a >= (1.0 - tie) * a.max())[0])
+    return v if v[k] >= 0 else -v
 
 
 def newton_minimise(

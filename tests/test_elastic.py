@@ -376,6 +376,24 @@ def test_axial_compression_buckles_into_the_elastica(shortening):
     assert diff < 2e-3 * L
 
 
+def test_escape_side_does_not_hang_on_round_off():
+    # the sign of the escape direction (the side the rod buckles to): its largest entry
+    # positive, the first of those within 1e-6 of the largest magnitude, so a mode whose
+    # largest entries tie with opposite signs (an antisymmetric mode) gets the same sign
+    # whichever of them round-off makes a hair larger
+    from asap._newton import fix_sign
+
+    v = np.array([0.1, -0.5, 0.3, 0.5, -0.2])
+    for eps in (0.0, 1e-12, -1e-12):
+        w = v.copy()
+        w[3] += eps
+        assert fix_sign(w)[1] == pytest.approx(0.5)  # entry 1 comes first
+        assert fix_sign(-w)[1] == pytest.approx(0.5)
+    u = np.array([0.2, -0.9, 0.4])
+    assert np.array_equal(fix_sign(u), -u) and np.array_equal(fix_sign(-u), -u)  # no tie: largest positive
+    assert np.array_equal(fix_sign(np.array([0.3, 0.6, -0.5999])), [0.3, 0.6, -0.5999])  # 2e-4 apart: no tie
+
+
 EA_COLUMN = 1e4
 
 
