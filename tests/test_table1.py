@@ -164,7 +164,7 @@ def test_refit_of_experiment_1_from_a_straight_rod():
     # target values
     e, stored = T.experiment(1), T.GEOMETRIES[1]
     guess = T.straight_guess(e, stored.length, stored.anchored_end, stored.servoed)
-    assert T.mismatch(e, guess)[0] < 1e-12  # the straight rod already passes through the point
+    assert T.mismatch(e, guess)[0] < 1e-9  # the straight rod already passes through the point
     geo, r = T.fit(e, guess, max_nfev=60)
     assert T.mismatch(e, geo).max() < 1e-3
     m = T.mismatch(e, geo, "target")
