@@ -33,6 +33,8 @@ SUCCESS_TOL = 1e-3
 STEP_BUDGET = 300
 #: Tasks whose goal shape strains any edge by more than this are redrawn.
 MAX_TASK_STRAIN = 0.005
+#: Sideways deviation [m] of a task's rest shape from its nominal arc (see :func:`imperfect_rest`).
+IMPERFECTION = 1e-6
 
 
 @dataclass(frozen=True)
@@ -71,7 +73,9 @@ class Task:
     targets: list[list[float]]
 
     def rest(self, settings: Settings = SETTINGS) -> np.ndarray:
-        return rest_shape(settings.n, settings.length, self.curvature)
+        """The rod's rest shape: the arc of :func:`rest_shape`, a micrometre off it
+        (:func:`imperfect_rest`)."""
+        return imperfect_rest(rest_shape(settings.n, settings.length, self.curvature))
 
     @property
     def constrained(self) -> list[int]:
@@ -86,6 +90,29 @@ def rest_shape(n: int, length: float, curvature: float) -> np.ndarray:
     t = np.linspace(0.0, 1.0, n) * curvature
     r = length / curvature
     return np.c_[r * np.sin(t), r * (1.0 - np.cos(t))]
+
+
+def imperfect_rest(rest: np.ndarray, amplitude: float = IMPERFECTION, seed: int = 0) -> np.ndarray:
+    """``rest`` with every interior node moved sideways (along the polyline's normal) by
+    ``amplitude`` times a seeded standard Gaussian number.
+
+    Every task of the benchmark rests in this shape (:meth:`Task.rest`); plants and
+    controllers share it. A real rod is never exactly straight; a perfectly
+    straight one pushed end to end sits on a pitchfork, and the side it buckles
+    to would be picked by round-off, which differs between CPUs. A micrometre of
+    imperfection without symmetry (it has a component along every buckling
+    mode) picks the side instead, far above round-off.
+    """
+    q = np.array(rest, dtype=float)
+    if amplitude < 0 or not np.isfinite(amplitude):
+        raise ValueError(f"amplitude must be finite and >= 0, got {amplitude}")
+    if len(q) < 3 or amplitude == 0:
+        return q
+    t = np.gradient(q, axis=0)
+    normal = np.c_[-t[:, 1], t[:, 0]] / np.hypot(t[:, 0], t[:, 1])[:, None]
+    offset = np.random.default_rng(seed).standard_normal(len(q))
+    offset[[0, -1]] = 0.0
+    return q + amplitude * offset[:, None] * normal
 
 
 def make_plant(kind: str, rest: np.ndarray, constrained, settings: Settings = SETTINGS):
@@ -120,7 +147,7 @@ def generate_tasks(count: int, plant: str, seed: int = 0, settings: Settings = S
     Each task: a family (half "ends": position grippers at nodes 0 and n-1;
     half "pose": a pose gripper at (n-2, n-1) and nodes 0, 1 anchored), a
     rest arc (straight in half the tasks, else a random turning in
-    [-2, 2] rad), 1-3 servoed nodes at random, and a random gripper goal
+    [-2, 2] rad; a micrometre off it, :func:`imperfect_rest`), 1-3 servoed nodes at random, and a random gripper goal
     (ends: each gripper moved by up to 0.25 m, keeping the grippers no
     farther apart than 0.97 of the rod's rest chord so it is not pulled taut;
     pose: moved by up to 0.2 m and turned by up to 0.8 rad). The plant is
@@ -134,7 +161,7 @@ def generate_tasks(count: int, plant: str, seed: int = 0, settings: Settings = S
     while len(tasks) < count:
         family = "ends" if len(tasks) % 2 == 0 else "pose"
         curvature = 0.0 if rng.random() < 0.5 else float(rng.uniform(-2.0, 2.0))
-        rest = rest_shape(n, settings.length, curvature)
+        rest = imperfect_rest(rest_shape(n, settings.length, curvature))  # as Task.rest
         k = int(rng.integers(1, 4))
         if family == "ends":
             gripped, grippers, anchored = [0, n - 1], None, []
@@ -329,6 +356,7 @@ __all__ = [
     "Task",
     "best_value",
     "generate_tasks",
+    "imperfect_rest",
     "load_tasks",
     "make_plant",
     "rest_shape",

@@ -120,6 +120,42 @@ def test_save_and_load_round_trip(arap_tasks, tmp_path):
     assert np.array_equal(back[1].rest(), arap_tasks[1].rest())
 
 
+def test_imperfect_rest_moves_interior_nodes_sideways_by_the_amplitude():
+    for curvature in (0.0, 1.5):
+        rest = B.rest_shape(N, 1.0, curvature)
+        bent = B.imperfect_rest(rest, 1e-6)
+        d = bent - rest
+        assert np.all(d[[0, -1]] == 0.0)
+        # sideways: perpendicular to the polyline's tangent at each interior node
+        tangent = rest[2:] - rest[:-2]
+        assert np.abs(np.sum(d[1:-1] * tangent, axis=1)).max() < 1e-12 * np.abs(tangent).max()
+        off = np.hypot(d[:, 0], d[:, 1])
+        assert 1e-7 < off.max() < 5e-6 and np.median(off[1:-1]) < 1.5e-6  # Gaussian, sigma 1 um
+        assert np.any(d[1:-1] @ np.array([0.0, 1.0]) > 0) and np.any(d[1:-1] @ np.array([0.0, 1.0]) < 0)
+        assert np.array_equal(bent, B.imperfect_rest(rest, 1e-6))  # seeded
+    assert np.array_equal(B.imperfect_rest(rest, 0.0), rest)
+    with pytest.raises(ValueError, match="amplitude"):
+        B.imperfect_rest(rest, -1e-6)
+    # the tasks' rods rest there
+    task = B.Task(0, "arap", "ends", 1.5, [5], [0, N - 1], None, [], [], [])
+    assert np.array_equal(task.rest(), B.imperfect_rest(B.rest_shape(N, 1.0, 1.5)))
+
+
+def test_imperfection_picks_the_side_a_pushed_straight_rod_buckles_to():
+    # a straight rod pushed end to end: without the imperfection the side would come from
+    # round-off; with it, a nudge of 1e-12 m (far above round-off) does not change the side
+    rest = B.rest_shape(N, 1.0, 0.0)
+    goal = np.array([[0.0, 0.0], [0.9, 0.0]])
+    sides = set()
+    for eps in (0.0, 1e-12, -1e-12):
+        plant = B.make_plant("elastic", B.imperfect_rest(rest), [0, N - 1])
+        plant.shape = plant.shape + eps * np.c_[np.zeros(N), np.sin(np.pi * np.arange(N) / (N - 1))]
+        for s in np.linspace(0.0, 1.0, 11)[1:]:
+            q = plant.equilibrium((1 - s) * rest[[0, N - 1]] + s * goal)
+        sides.add(bool(q[N // 2, 1] > 0))
+    assert len(sides) == 1
+
+
 def test_unknown_plant_raises():
     with pytest.raises(ValueError, match="unknown plant"):
         B.make_plant("fem", asap.straight_rod(10, 1.0), [0, 9])
