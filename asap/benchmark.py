@@ -161,7 +161,6 @@ def generate_tasks(count: int, plant: str, seed: int = 0, settings: Settings = S
     while len(tasks) < count:
         family = "ends" if len(tasks) % 2 == 0 else "pose"
         curvature = 0.0 if rng.random() < 0.5 else float(rng.uniform(-2.0, 2.0))
-        rest = imperfect_rest(rest_shape(n, settings.length, curvature))  # as Task.rest
         k = int(rng.integers(1, 4))
         if family == "ends":
             gripped, grippers, anchored = [0, n - 1], None, []
@@ -173,6 +172,7 @@ def generate_tasks(count: int, plant: str, seed: int = 0, settings: Settings = S
         if min(np.diff(servoed), default=99) < 3:
             continue
         task = Task(len(tasks), plant, family, curvature, servoed, gripped, grippers, anchored, [], [])
+        rest = task.rest(settings)
         p = make_plant(plant, rest, task.constrained, settings)
         if family == "ends":
             start = rest[[0, n - 1]].copy()
