@@ -1,64 +1,124 @@
 """asap: shape servoing of planar elastic rods with an offline As-Similar-As-Possible model.
 
 Implements "An offline geometric model for controlling the shape of elastic
-linear objects": the constant ASAP matrix A (eqs. 1-3), the servo Jacobian
-(eq. 9), the gripper Jacobian (eq. 12) and the control laws (11) and (13).
+linear objects" (Aghajanzadeh et al., IROS 2022): the constant ASAP matrix A
+(eqs. (1)-(3), :class:`ASAPModel`), the servo Jacobian (eq. (9),
+:func:`servo_jacobian`), the gripper Jacobian (eq. (12)) and the control laws
+(11) and (13) (:class:`ShapeController`), with simulated rods to run them on
+(:class:`ARAPRod`, :class:`ElasticRod`) and the closed loop (:func:`simulate`).
+
+A ten-line use::
+
+    import asap
+    rest = asap.straight_rod(40, 1.0)                        # the rod at rest
+    rig = asap.Rig.both_ends(40)                             # two position grippers
+    ctrl = asap.ShapeController(rest, servoed=[13, 26], rig=rig)
+    plant = asap.ARAPRod(rest, rig)                          # the simulated rod
+    targets = [[0.33, 0.08], [0.64, 0.06]]
+    rec = asap.simulate(ctrl, plant, targets, asap.LoopSettings(dt=0.1, steps=300))
+
+``import asap`` does not import matplotlib; :mod:`asap.plots` does.
 """
 
-from .control import ShapeController
-from .jacobian import (
-    check_pinned,
+from .control import (
+    CONTROLLERS,
+    Broyden,
+    DiminishingRigidity,
+    JacobianSource,
+    OfflineASAP,
+    OnlineARAP,
+    Oracle,
+    ShapeController,
+    make_controller,
+)
+from .features import Feature, Points, Pose, Positions
+from .geometry import (
+    arc_rod,
     gripped_nodes_from_pose,
-    gripper_jacobian,
     gripper_pose,
-    partition,
+    imperfect_rest,
     point_pose,
-    point_pose_jacobian,
     points_at,
+    rod_length,
     rod_points,
-    servo_jacobian,
+    straight_rod,
+    triads,
     wrap_angle,
 )
-from .rods import ARAPRod, ASAPRod
-from .simulate import Record, simulate
+from .jacobian import (
+    gripper_jacobian,
+    gripper_poses_jacobian,
+    partition,
+    point_pose_jacobian,
+    schur_servo_jacobian,
+    servo_jacobian,
+)
+from .loop import LoopDiverged, LoopSettings, Record, StagedRecord, concat_records, simulate
 from .model import (
+    ASAPModel,
     arap_energy,
     arap_gradient,
     arap_hessian,
-    asap_gradient,
-    asap_factor,
     asap_energy,
+    asap_factor,
+    asap_gradient,
     asap_matrix,
+    check_pinned,
     null_space_basis,
-    rod_length,
-    straight_rod,
     triad_scales,
-    triads,
 )
+from .plants import ARAPRod, ASAPRod, ElasticRod, Plant, PlantError, fd_equilibrium_jacobian
+from .rig import Rig
 
 __all__ = [
     "ARAPRod",
+    "ASAPModel",
     "ASAPRod",
+    "Broyden",
+    "CONTROLLERS",
+    "DiminishingRigidity",
+    "ElasticRod",
+    "Feature",
+    "JacobianSource",
+    "LoopDiverged",
+    "LoopSettings",
+    "OfflineASAP",
+    "OnlineARAP",
+    "Oracle",
+    "Plant",
+    "PlantError",
+    "Points",
+    "Pose",
+    "Positions",
     "Record",
+    "Rig",
     "ShapeController",
+    "StagedRecord",
     "arap_energy",
     "arap_gradient",
     "arap_hessian",
-    "asap_gradient",
+    "arc_rod",
     "asap_energy",
     "asap_factor",
+    "asap_gradient",
     "asap_matrix",
     "check_pinned",
+    "concat_records",
+    "fd_equilibrium_jacobian",
     "gripped_nodes_from_pose",
     "gripper_jacobian",
     "gripper_pose",
+    "gripper_poses_jacobian",
+    "imperfect_rest",
+    "make_controller",
     "null_space_basis",
     "partition",
     "point_pose",
     "point_pose_jacobian",
     "points_at",
-    "rod_points",
     "rod_length",
+    "rod_points",
+    "schur_servo_jacobian",
     "servo_jacobian",
     "simulate",
     "straight_rod",
@@ -67,4 +127,4 @@ __all__ = [
     "wrap_angle",
 ]
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

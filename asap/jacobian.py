@@ -1,4 +1,11 @@
-"""Jacobians of the ASAP model: the servo Jacobian (9) and the gripper Jacobian (12)."""
+"""Jacobians of the ASAP model: the servo Jacobian (9) and the gripper Jacobian (12).
+
+:func:`servo_jacobian` takes an :class:`asap.ASAPModel` and computes eq. (9)
+through the model's factor, which stays accurate for long rods;
+:func:`schur_servo_jacobian` takes any plain matrix and forms eq. (9)
+literally. The route is chosen by what the caller hands over, never by
+attributes attached to a matrix.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +15,28 @@ import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_nodes, as_points, disjoint, dofs
+from ._checks import as_array, as_finite_number, as_nodes, as_points, as_positive, disjoint, dofs
+from .model import ASAPModel, unpinned_message
 
-#: Smallest singular value of the servoed Schur complement accepted, relative to max|A|, is 1/MAX_CONDITION.
+__all__ = [
+    "MAX_CONDITION",
+    "MAX_SCHUR_SERVOED",
+    "gripper_jacobian",
+    "gripper_poses_jacobian",
+    "partition",
+    "point_pose_jacobian",
+    "schur_servo_jacobian",
+    "servo_jacobian",
+]
+
+#: Smallest singular value of the servoed Schur complement accepted, relative to max|A|,
+#: is 1/MAX_CONDITION (:func:`schur_servo_jacobian`).
 MAX_CONDITION = 1e12
+
+#: Most servoed coordinates :func:`schur_servo_jacobian` accepts (its S_ss is dense).
+MAX_SCHUR_SERVOED = 4000
 
 
 def _square_sparse(A) -> sp.csc_matrix:
@@ -33,12 +57,30 @@ def _square_sparse(A) -> sp.csc_matrix:
     return M
 
 
-def partition(n: int, gripped: Sequence[int], servoed: Sequence[int]):
-    """Split nodes into gripped, servoed and free (Sect. III, before eq. (6)).
+def partition(
+    n: int, gripped: Sequence[int], servoed: Sequence[int]
+) -> tuple[NDArray[np.int_], NDArray[np.int_], NDArray[np.int_]]:
+    """Split the nodes into gripped, servoed and free (Sect. III, before eq. (6)).
 
-    Returns the three coordinate-index arrays ``(g, s, f)`` in the stacking
-    ``[x1, y1, ...]``; gripped and servoed keep the order given, free nodes
-    are the remaining ones in increasing order.
+    Parameters
+    ----------
+    n : int
+        Number of nodes.
+    gripped : sequence of int
+        Gripped (and anchored) nodes, in the order the Jacobian's columns follow.
+    servoed : sequence of int
+        Servoed nodes, in the order of the Jacobian's rows.
+
+    Returns
+    -------
+    g, s, f : numpy.ndarray
+        Coordinate indices in the stacking ``[x1, y1, ...]``; gripped and servoed
+        keep the order given, free nodes are the remaining ones in increasing order.
+
+    Raises
+    ------
+    ValueError
+        If a node is out of range, repeated, or both gripped and servoed.
     """
     g = as_nodes(gripped, "gripped", n)
     s = as_nodes(servoed, "servoed", n)
@@ -50,64 +92,203 @@ def partition(n: int, gripped: Sequence[int], servoed: Sequence[int]):
     return dofs(g), dofs(s), dofs(f)
 
 
-def servo_jacobian(A, gripped: Sequence[int], servoed: Sequence[int]) -> np.ndarray:
+def servo_jacobian(
+    model: ASAPModel, gripped: Sequence[int], servoed: Sequence[int]
+) -> NDArray[np.float64]:
     """The constant servo Jacobian J_sg of eq. (9): ``dq_s/dt = J_sg dq_g/dt``.
 
     ``J_sg = -(A_ss - A_sf A_ff^-1 A_fs)^-1 (A_sg - A_sf A_ff^-1 A_fg)``.
-    Rows follow ``servoed`` and columns follow ``gripped`` (x then y of each
-    node); every node not listed is free. Returns a dense ``(2 n_s, 2 n_g)``
-    array. Raises ValueError if the gripped nodes do not pin the shape (a
-    singular Schur complement), e.g. a single gripped node and no anchor.
-
     Eq. (9) is the gripped-to-servoed block of the equilibrium map
     ``q_u = -A_uu^-1 A_ug q_g`` (u = servoed and free nodes). For a rod, A
     behaves like a fourth-order (bending) operator whose condition number
     grows as n^4, so forming the Schur complement from A loses every digit by
-    n ~ 10^4. When ``A`` comes from :func:`asap.asap_matrix` it carries its
-    factor ``A = -D^T D`` and the same map is computed as the least-squares
-    problem ``min |D_u q_u + D_g q_g|`` through its augmented (banded,
-    O(n)) system, whose condition number grows only as n^2: about 1e-8
-    accuracy at n = 10^5. Any other matrix (dense or sparse) takes the
-    direct Schur-complement route with a sparse LU of ``A_ff``.
+    n ~ 10^4. Here the same map is computed from the model's factor
+    ``A = -D^T D`` as the least-squares problem ``min |D_u q_u + D_g q_g|``
+    through its augmented (banded, O(n)) system, whose condition number grows
+    only as n^2: about 1e-8 accuracy at n = 10^5.
+
+    Parameters
+    ----------
+    model : ASAPModel
+        The offline model of the rod (:class:`asap.ASAPModel`).
+    gripped : sequence of int
+        Gripped and anchored nodes (columns: x then y of each, in this order).
+    servoed : sequence of int
+        Servoed nodes (rows, in this order); every node not listed is free.
+
+    Returns
+    -------
+    numpy.ndarray
+        Dense ``(2 n_s, 2 n_g)`` Jacobian.
+
+    Raises
+    ------
+    ValueError
+        If ``model`` is not an ASAPModel (a plain matrix goes to
+        :func:`schur_servo_jacobian`), node lists are invalid, or the gripped
+        nodes do not pin the shape (e.g. one gripped node and no anchor).
+
+    Examples
+    --------
+    >>> import asap
+    >>> model = asap.ASAPModel(asap.straight_rod(5, 1.0))
+    >>> asap.servo_jacobian(model, [0, 4], [2]).round(3)
+    array([[0.5, 0. , 0.5, 0. ],
+           [0. , 0.5, 0. , 0.5]])
     """
-    M = _square_sparse(A)
-    n = M.shape[0] // 2
-    g, s, f = partition(n, gripped, servoed)
-    D = getattr(A, "factor", None)
-    rest = getattr(A, "rest", None)
-    if sp.issparse(D) and D.shape[1] == M.shape[0] and rest is not None and len(rest) == n:
-        check_pinned(rest, g[::2] // 2)
-        J = _from_factor(D.tocoo(), g, s, n)
-    else:
-        J = _from_schur(M.tocsr(), g, s, f)
+    if not isinstance(model, ASAPModel):
+        raise ValueError(
+            f"servo_jacobian takes an asap.ASAPModel, got {type(model).__name__}: build "
+            "asap.ASAPModel(rest) for the accurate route, or call "
+            "asap.schur_servo_jacobian(A, gripped, servoed) for a plain matrix A"
+        )
+    n = model.n
+    g, s, _ = partition(n, gripped, servoed)
+    model.check_pinned(g[::2] // 2)
+    J = _from_factor(model.D.tocoo(), g, s, n)
     if not np.all(np.isfinite(J)):
-        raise ValueError(_unpinned(len(g) // 2))
+        raise ValueError(unpinned_message(len(g) // 2))
     return J
 
 
-def check_pinned(rest, constrained: Sequence[int]) -> None:
-    """Raise ValueError unless the constrained nodes pin the rod's shape (Sect. III).
+def schur_servo_jacobian(A: ArrayLike, gripped: Sequence[int], servoed: Sequence[int]) -> NDArray[np.float64]:
+    """Eq. (9) formed literally from a plain matrix A: the Schur complement of A_ff.
 
-    The ASAP energy is zero exactly on the similarities of the rest shape (a
-    4D null space: two translations, scaling and rotation, see
-    :func:`asap.null_space_basis`). Fixing the gripped and anchored nodes
-    pins the shape, and makes the inverses in eq. (9) exist, iff no
-    similarity other than the identity keeps them all in place: at least two
-    of them at distinct rest positions.
+    For any symmetric matrix playing the role of A (dense or sparse), with a
+    sparse LU of ``A_ff``. Accurate for short rods only: the Schur complement
+    of an ASAP matrix loses every digit by n ~ 10^4 (use :func:`servo_jacobian`
+    with an :class:`asap.ASAPModel`).
+
+    Parameters
+    ----------
+    A : array_like or scipy.sparse matrix
+        Symmetric ``(2n, 2n)`` matrix.
+    gripped : sequence of int
+        Gripped and anchored nodes (columns).
+    servoed : sequence of int
+        Servoed nodes (rows); every other node is free.
+
+    Returns
+    -------
+    numpy.ndarray
+        Dense ``(2 n_s, 2 n_g)`` Jacobian.
+
+    Raises
+    ------
+    ValueError
+        If A is not square, symmetric and finite, node lists are invalid, more
+        than :data:`MAX_SCHUR_SERVOED` coordinates are servoed, or the Schur
+        complement is (numerically) singular.
     """
-    from ._checks import as_rest
-    from .model import null_space_basis
+    if isinstance(A, ASAPModel):
+        return servo_jacobian(A, gripped, servoed)
+    M = _square_sparse(A)
+    n = M.shape[0] // 2
+    g, s, f = partition(n, gripped, servoed)
+    J = _from_schur(M.tocsr(), g, s, f)
+    if not np.all(np.isfinite(J)):
+        raise ValueError(unpinned_message(len(g) // 2))
+    return J
 
-    c = as_rest(rest)
-    constrained = as_nodes(constrained, "constrained", len(c), allow_empty=True)
-    N = null_space_basis(c)
-    idx = dofs(constrained)
-    if idx.size == 0 or np.linalg.matrix_rank(N[idx], tol=1e-9 * max(1.0, float(np.abs(c).max()))) < 4:
-        raise ValueError(_unpinned(len(list(constrained))))
+
+def gripper_jacobian(beta: float, grip_length: float) -> NDArray[np.float64]:
+    """Gripper Jacobian block J_gph of eq. (12), ``(4, 3)``.
+
+    Maps the gripper velocity ``[v_x, v_y, omega]`` (its centre and the angle
+    ``beta = atan2(g2 - g1)``) to the velocities of its two gripped nodes
+    ``[g1x, g1y, g2x, g2y]``.
+
+    Parameters
+    ----------
+    beta : float
+        Gripper angle [rad].
+    grip_length : float
+        Distance ``|g2 - g1|`` between the two gripped nodes [m], positive.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(4, 3)`` block.
+    """
+    beta = as_finite_number(beta, "the gripper angle beta")
+    grip_length = as_positive(grip_length, "the gripped length grip_length")
+    h = 0.5 * grip_length
+    sb, cb = np.sin(beta), np.cos(beta)
+    return np.array(
+        [
+            [1.0, 0.0, h * sb],
+            [0.0, 1.0, -h * cb],
+            [1.0, 0.0, -h * sb],
+            [0.0, 1.0, h * cb],
+        ]
+    )
 
 
-#: Most servoed coordinates the plain Schur-complement route accepts (its S_ss is dense).
-MAX_SCHUR_SERVOED = 4000
+def gripper_poses_jacobian(poses: ArrayLike, grip_lengths: ArrayLike) -> NDArray[np.float64]:
+    """The block-diagonal J_gp of eq. (12) for several pose grippers.
+
+    Parameters
+    ----------
+    poses : array_like
+        ``(n_e, 3)`` gripper poses ``[x, y, beta]``.
+    grip_lengths : array_like
+        ``(n_e,)`` distances between each gripper's two nodes [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(4 n_e, 3 n_e)``: gripper velocities ``[v_x, v_y, omega]`` stacked, to the
+        velocities of the gripped node pairs.
+    """
+    lengths = as_array(grip_lengths, "grip_lengths").ravel()
+    ne = lengths.size
+    p = as_array(poses, "gripper poses")
+    if p.shape != (ne, 3):
+        raise ValueError(
+            f"gripper poses must have shape ({ne}, 3), rows [x, y, beta]; got {np.shape(poses)}"
+        )
+    J = np.zeros((4 * ne, 3 * ne))
+    for h in range(ne):
+        J[4 * h : 4 * h + 4, 3 * h : 3 * h + 3] = gripper_jacobian(p[h, 2], lengths[h])
+    return J
+
+
+def point_pose_jacobian(q_i: ArrayLike, q_j: ArrayLike) -> NDArray[np.float64]:
+    """Jacobian of :func:`asap.point_pose` with respect to ``[q_ix, q_iy, q_jx, q_jy]``.
+
+    Composed with the servo Jacobian (9) and J_gp (12) it gives the
+    pose-feature Jacobian that law (13) inverts in the paper's experiments 1-3.
+
+    Parameters
+    ----------
+    q_i, q_j : array_like
+        Positions of the two servoed nodes.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(3, 4)`` Jacobian.
+
+    Raises
+    ------
+    ValueError
+        If the two nodes coincide.
+    """
+    p = as_points(np.vstack([np.ravel(q_i), np.ravel(q_j)]), "servoed node positions", n=2)
+    dx, dy = p[1] - p[0]
+    d2 = dx * dx + dy * dy
+    if d2 == 0:
+        raise ValueError(
+            "the two servoed nodes of the pose feature are at the same place: the tangent "
+            "angle is undefined"
+        )
+    return np.array(
+        [
+            [0.5, 0.0, 0.5, 0.0],
+            [0.0, 0.5, 0.0, 0.5],
+            [dy / d2, -dx / d2, -dy / d2, dx / d2],
+        ]
+    )
 
 
 def _from_schur(M: sp.csr_matrix, g, s, f) -> np.ndarray:
@@ -115,8 +296,8 @@ def _from_schur(M: sp.csr_matrix, g, s, f) -> np.ndarray:
     if s.size > MAX_SCHUR_SERVOED:
         raise ValueError(
             f"{s.size // 2} servoed nodes are too many for a plain matrix A (the Schur complement "
-            f"of eq. (9) is dense, {s.size}x{s.size}); pass the matrix returned by asap.asap_matrix, "
-            "whose factor keeps the computation banded"
+            f"of eq. (9) is dense, {s.size}x{s.size}); use asap.servo_jacobian with an "
+            "asap.ASAPModel, whose factor keeps the computation banded"
         )
     Ms = M[s]
     Mss = Ms[:, s].toarray()
@@ -126,7 +307,7 @@ def _from_schur(M: sp.csr_matrix, g, s, f) -> np.ndarray:
         try:
             lu = spla.splu(Mf[:, f].tocsc())
         except RuntimeError as exc:  # exactly singular
-            raise ValueError(_unpinned(len(g) // 2)) from exc
+            raise ValueError(unpinned_message(len(g) // 2)) from exc
         X = lu.solve(np.hstack([Mf[:, s].toarray(), Mf[:, g].toarray()]))
         Msf = Ms[:, f]
         Sss = Mss - Msf @ X[:, : s.size]
@@ -134,14 +315,14 @@ def _from_schur(M: sp.csr_matrix, g, s, f) -> np.ndarray:
     else:
         Sss, Ssg = Mss, Msg
     if not np.all(np.isfinite(Sss)):
-        raise ValueError(_unpinned(len(g) // 2))
+        raise ValueError(unpinned_message(len(g) // 2))
     scale = max(float(abs(M).max()), np.finfo(float).tiny)
     if np.linalg.svd(Sss, compute_uv=False).min() < MAX_CONDITION**-1 * scale:
         raise ValueError(
-            _unpinned(len(g) // 2)
+            unpinned_message(len(g) // 2)
             + ". (With a plain matrix A this test is numerical: a very long rod also makes the "
-            "Schur complement numerically singular; pass the matrix returned by "
-            "asap.asap_matrix, which carries its factor and stays accurate.)"
+            "Schur complement numerically singular; asap.servo_jacobian with an "
+            "asap.ASAPModel uses the factor of A and stays accurate.)"
         )
     return -la.solve(Sss, Ssg, assume_a="sym")
 
@@ -186,147 +367,5 @@ def _from_factor(D: sp.coo_matrix, g, s, n: int) -> np.ndarray:
             K = sp.csc_matrix((V, (I, J)), shape=(size, size))
             X = spla.splu(K).solve(rhs)
     except (la.LinAlgError, RuntimeError) as exc:
-        raise ValueError(_unpinned(g.size // 2)) from exc
+        raise ValueError(unpinned_message(g.size // 2)) from exc
     return X[pos[mm + s]]
-
-
-def _unpinned(n_g: int) -> str:
-    return (
-        f"the {n_g} gripped/anchored node(s) do not pin the rod's shape: with them fixed "
-        "the rod can still rotate or scale at no ASAP energy, so the Schur complement of "
-        "eq. (9) is singular. Grip or anchor at least two nodes at distinct places "
-        "(for example add an anchored node, or let the gripper hold two adjacent nodes)"
-    )
-
-
-def gripper_jacobian(beta: float, grip_length: float) -> np.ndarray:
-    """Gripper Jacobian block J_gph of eq. (12), ``(4, 3)``.
-
-    Maps the gripper velocity ``[v_x, v_y, omega]`` (its centre and the angle
-    ``beta = atan2(g2 - g1)``) to the velocities of its two gripped nodes
-    ``[g1x, g1y, g2x, g2y]``, where ``grip_length`` is ``|g2 - g1|``.
-    """
-    if not np.isfinite(beta):
-        raise ValueError(f"the gripper angle beta must be finite, got {beta!r}")
-    if not np.isfinite(grip_length) or grip_length <= 0:
-        raise ValueError(f"the gripped length must be positive and finite, got {grip_length!r}")
-    h = 0.5 * float(grip_length)
-    sb, cb = np.sin(beta), np.cos(beta)
-    return np.array(
-        [
-            [1.0, 0.0, h * sb],
-            [0.0, 1.0, -h * cb],
-            [1.0, 0.0, -h * sb],
-            [0.0, 1.0, h * cb],
-        ]
-    )
-
-
-def gripper_pose(g1, g2) -> np.ndarray:
-    """Gripper configuration ``[x_g, y_g, beta_g]`` from its two gripped nodes (Sect. III-A).
-
-    ``[(g1 + g2)/2, atan2(g2y - g1y, g2x - g1x)]``: the pose whose velocity
-    eq. (12) maps to the nodes' velocities.
-    """
-    p = as_points(np.vstack([np.ravel(g1), np.ravel(g2)]), "gripped node positions", n=2)
-    d = p[1] - p[0]
-    if np.hypot(*d) == 0:
-        raise ValueError("the two gripped nodes are at the same place: the gripper angle is undefined")
-    return np.array([*(0.5 * (p[0] + p[1])), np.arctan2(d[1], d[0])])
-
-
-def gripped_nodes_from_pose(pose, grip_length: float) -> np.ndarray:
-    """Positions ``(2, 2)`` of a gripper's two nodes given its pose ``[x, y, beta]``.
-
-    The inverse of :func:`gripper_pose` for a gripped length ``l_g``:
-    ``g1,2 = (x, y) -/+ (l_g/2)(cos beta, sin beta)``; its derivative is eq. (12).
-    """
-    p = np.asarray(pose, dtype=float)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"a gripper pose must be a finite [x, y, beta], got {pose!r}")
-    if not np.isfinite(grip_length) or grip_length <= 0:
-        raise ValueError(f"the gripped length must be positive and finite, got {grip_length!r}")
-    u = 0.5 * grip_length * np.array([np.cos(p[2]), np.sin(p[2])])
-    return np.vstack([p[:2] - u, p[:2] + u])
-
-
-def point_pose(q_i, q_j) -> np.ndarray:
-    """Pose ``[x, y, beta]`` of the rod point between two adjacent nodes (Sect. V-B).
-
-    The point is the midpoint of nodes i and j and ``beta`` is the angle of
-    the line tangent to the rod there, ``atan2(q_j - q_i)``: the feature of the
-    paper's experiments 1-3 ("the pose of the point is obtained using the
-    position of its two closest nodes"). Same formula as :func:`gripper_pose`.
-    """
-    return gripper_pose(q_i, q_j)
-
-
-def point_pose_jacobian(q_i, q_j) -> np.ndarray:
-    """Jacobian ``(3, 4)`` of :func:`point_pose` with respect to ``[q_ix, q_iy, q_jx, q_jy]``.
-
-    Composed with the servo Jacobian (9) and J_gp (12) it gives the
-    pose-feature Jacobian that law (13) inverts in experiments 1-3.
-    """
-    p = as_points(np.vstack([np.ravel(q_i), np.ravel(q_j)]), "node positions", n=2)
-    dx, dy = p[1] - p[0]
-    d2 = dx * dx + dy * dy
-    if d2 == 0:
-        raise ValueError("the two nodes are at the same place: the tangent angle is undefined")
-    return np.array(
-        [
-            [0.5, 0.0, 0.5, 0.0],
-            [0.0, 0.5, 0.0, 0.5],
-            [dy / d2, -dx / d2, -dy / d2, dx / d2],
-        ]
-    )
-
-
-def wrap_angle(a):
-    """Angle(s) wrapped to ``[-pi, pi)`` (for angular errors such as error_beta)."""
-    return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi
-
-
-def _fractional(at, n: int) -> tuple[np.ndarray, np.ndarray]:
-    a = np.atleast_1d(np.asarray(at, dtype=float))
-    if a.ndim != 1 or a.size == 0:
-        raise ValueError(f"give the points' positions as a non-empty list of fractional node indices, got {at!r}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("a point position (fractional node index) is NaN or infinite")
-    if a.min() < 0 or a.max() > n - 1:
-        raise ValueError(f"a point position must lie on the rod, between node 0 and node {n - 1}; got {a.tolist()}")
-    i = np.minimum(np.floor(a).astype(int), n - 2)
-    return i, a - i
-
-
-def rod_points(at, n: int) -> tuple[list[int], np.ndarray]:
-    """Points along the rod between nodes: the nodes to sense and the weights that give the points.
-
-    A point at the fractional node index ``a = i + t`` (0-based, 0 <= t < 1)
-    lies on the segment from node i to node i+1, ``p = (1 - t) q_i + t q_{i+1}``:
-    a marker measured through its two closest nodes (Sect. V-B), anywhere along
-    the rod, not only at a node. Returns ``(servoed, weights)``: the sorted
-    nodes involved (one node for an integral ``a``) and the ``(len(at),
-    len(servoed))`` matrix W with ``points = W @ q[servoed]``, for
-    ``ShapeController(..., servoed=servoed, weights=W)``: the error (10)
-    becomes ``W q_s - p_d`` and the Jacobian (9) ``(W kron I_2) J_sg``.
-    """
-    if int(n) < 2:
-        raise ValueError(f"a rod has at least 2 nodes, got n = {n!r}")
-    i, t = _fractional(at, int(n))
-    terms = [[(int(k), 1.0 - tk), (int(k) + 1, tk)] for k, tk in zip(i, t)]
-    terms = [[(node, w) for node, w in pt if w > 0] for pt in terms]
-    nodes = sorted({node for pt in terms for node, _ in pt})
-    col = {k: c for c, k in enumerate(nodes)}
-    W = np.zeros((len(terms), len(nodes)))
-    for r, pt in enumerate(terms):
-        for node, w in pt:
-            W[r, col[node]] += w
-    return nodes, W
-
-
-def points_at(shape, at) -> np.ndarray:
-    """Positions ``(len(at), 2)`` of the rod points at fractional node indices ``at``
-    (linear between the two closest nodes, as :func:`rod_points`); integral indices give the nodes."""
-    q = as_points(shape, "shape", min_nodes=2)
-    i, t = _fractional(at, len(q))
-    return (1.0 - t)[:, None] * q[i] + t[:, None] * q[i + 1]

@@ -1,52 +1,39 @@
 """The ASAP deformation model of a planar rod: eqs. (1)-(3) and (14) of the paper.
 
-Shapes are ``(n, 2)`` arrays of node positions (0-based node indices; the
-paper counts from 1). Matrices use the paper's stacking
-``q = [x1, y1, x2, y2, ...]``, so node ``i`` owns coordinates ``2i, 2i+1``.
+:class:`ASAPModel` holds everything the offline method computes from the rest
+shape: the constant sparse matrix A of eqs. (2)-(3), its factor ``A = -D^T D``
+and the null space of the energy. The energies of eq. (1) (ASAP, and ARAP with
+rotations, eq. (14)) and their gradients are evaluated triad by triad, which
+checks the compact form independently.
+
+Shapes are ``(n, 2)`` arrays (0-based node indices); matrices use the paper's
+stacking ``q = [x1, y1, x2, y2, ...]``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_points, as_rest
+from ._checks import as_nodes, as_points, as_rest, dofs, frozen
+from .geometry import S, triads
 
-#: The counterclockwise rotation by pi/2 of the paper, S = [(0, 1)^T, (-1, 0)^T].
-S = np.array([[0.0, -1.0], [1.0, 0.0]])
-
-
-def straight_rod(
-    n: int, length: float, angle: float = 0.0, origin: tuple[float, float] = (0.0, 0.0)
-) -> np.ndarray:
-    """Rest shape of a straight rod: ``n`` nodes uniformly spaced (Sect. III).
-
-    The first node is at ``origin`` and the rod points along ``angle`` (rad).
-    Returns an ``(n, 2)`` array.
-    """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-        raise ValueError(f"the number of nodes n must be an integer, got {n!r}")
-    if n < 3:
-        raise ValueError(f"a rod needs at least 3 nodes (one triad), got n = {n}")
-    if not np.isfinite(length) or length <= 0:
-        raise ValueError(f"the rod length must be a positive finite number, got {length!r}")
-    if not np.isfinite(angle):
-        raise ValueError(f"the rod angle must be finite, got {angle!r}")
-    o = as_points(np.asarray(origin, dtype=float).reshape(1, -1), "origin", n=1)[0]
-    t = np.linspace(0.0, float(length), int(n))
-    return o + t[:, None] * np.array([np.cos(angle), np.sin(angle)])
-
-
-def triads(n: int, closed: bool = False) -> np.ndarray:
-    """Node indices of the chained triads T_k = {k, k+1, k+2} (mod n), Sect. III.
-
-    Open rods have m = n - 2 triads; a closed ring has m = n. Returns ``(m, 3)``.
-    """
-    if n < 3:
-        raise ValueError(f"a rod needs at least 3 nodes (one triad), got n = {n}")
-    m = n if closed else n - 2
-    k = np.arange(m)
-    return np.stack([k, (k + 1) % n, (k + 2) % n], axis=1)
+__all__ = [
+    "ASAPModel",
+    "arap_energy",
+    "arap_gradient",
+    "arap_hessian",
+    "asap_energy",
+    "asap_factor",
+    "asap_gradient",
+    "asap_matrix",
+    "check_pinned",
+    "null_space_basis",
+    "triad_scales",
+]
 
 
 def _centered(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -67,18 +54,6 @@ def _similarity_terms(q: np.ndarray, c: np.ndarray, tri: np.ndarray):
     dot = np.einsum("mij,mij->m", cb, qb)
     cross = np.einsum("mi,mi->m", cb[..., 0], qb[..., 1]) - np.einsum("mi,mi->m", cb[..., 1], qb[..., 0])
     return qb, cb, cc, dot / cc, cross / cc
-
-
-class ASAPMatrix(sp.csr_matrix):
-    """The sparse ASAP matrix A (a ``scipy.sparse.csr_matrix``) that also carries
-    its rest shape and its factor: ``A = -D^T D`` with ``D`` the ``(2m, 2n)``
-    triad residual operator of :func:`asap_factor`. :func:`asap.servo_jacobian` uses the
-    factor, when present, to stay accurate for long rods (see its docstring).
-    Arithmetic on it returns matrices without the factor.
-    """
-
-    factor: sp.csr_matrix | None = None
-    rest: np.ndarray | None = None
 
 
 def _pair_terms(c: np.ndarray, closed: bool):
@@ -157,38 +132,150 @@ def _factor(n: int, tri, dot, cross) -> sp.csr_matrix:
     return sp.csr_matrix((Dk.ravel(), indices, indptr), shape=(2 * m, 2 * n))
 
 
-def asap_factor(rest, closed: bool = False) -> sp.csr_matrix:
+
+
+class ASAPModel:
+    """The offline ASAP model of a rod: the constant matrix A of eqs. (2)-(3) and its factor.
+
+    Built once from the rest shape ``c``; nothing in it depends on the
+    current shape. ``A = sum_k A_k`` with
+    ``A_k = L_k (c c^T + T c c^T T^T) L_k / (c^T L_k c) - L_k`` (eq. (3)),
+    assembled in O(n) from the 6x6 block of each triad. It is kept with its
+    factor ``A = -D^T D`` (:func:`asap_factor`): working with D instead of A
+    squares the condition number down (O(n^2) instead of O(n^4)), which is
+    what keeps :func:`asap.servo_jacobian` accurate for long rods.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape ``c`` (n >= 3, consecutive nodes distinct).
+    closed : bool, optional
+        A closed ring (triads wrap around, m = n).
+
+    Attributes
+    ----------
+    rest : numpy.ndarray
+        The rest shape (a read-only copy).
+    closed : bool
+    n : int
+        Number of nodes.
+    A : scipy.sparse.csr_matrix
+        The ``(2n, 2n)`` ASAP matrix, ``E_a = -1/2 q^T A q`` (eq. (2)).
+    D : scipy.sparse.csr_matrix
+        The ``(2m, 2n)`` triad residual operator, ``A = -D^T D``.
+    null_space : numpy.ndarray
+        ``(2n, 4)`` basis of the motions with zero energy (:func:`null_space_basis`).
+
+    Examples
+    --------
+    >>> import asap
+    >>> model = asap.ASAPModel(asap.straight_rod(20, 1.0))
+    >>> J = asap.servo_jacobian(model, gripped=[0, 19], servoed=[10])
+    >>> J.shape
+    (2, 4)
+    """
+
+    def __init__(self, rest: ArrayLike, closed: bool = False) -> None:
+        c = frozen(as_rest(rest, closed))
+        self._rest, self._closed = c, bool(closed)
+        terms = _pair_terms(c, self._closed)
+        self._A = _assemble(len(c), self._closed, *terms)
+        self._D = _factor(len(c), *terms)
+        for M in (self._A, self._D):
+            for arr in (M.data, M.indices, M.indptr):
+                frozen(arr)
+        self._null = frozen(_null_space(c))
+
+    @property
+    def rest(self) -> NDArray[np.float64]:
+        return self._rest
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def n(self) -> int:
+        return len(self._rest)
+
+    @property
+    def A(self) -> sp.csr_matrix:
+        return self._A
+
+    @property
+    def D(self) -> sp.csr_matrix:
+        return self._D
+
+    @property
+    def null_space(self) -> NDArray[np.float64]:
+        return self._null
+
+    def energy(self, q: ArrayLike) -> float:
+        """ASAP energy (1) at the shape ``q``, evaluated triad by triad (:func:`asap_energy`)."""
+        return asap_energy(q, self._rest, self._closed)
+
+    def forces(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Nodal forces ``f_a = A q`` of eq. (4), ``(n, 2)``."""
+        x = as_points(q, "shape q", n=self.n)
+        return (self._A @ x.ravel()).reshape(-1, 2)
+
+    def check_pinned(self, constrained: Sequence[int]) -> None:
+        """Raise ValueError unless the ``constrained`` nodes pin the shape (see :func:`check_pinned`)."""
+        check_pinned(self._rest, constrained, closed=self._closed)
+
+    def __repr__(self) -> str:
+        return f"ASAPModel(n={self.n}, closed={self._closed})"
+
+
+def asap_factor(rest: ArrayLike, closed: bool = False) -> sp.csr_matrix:
     """The triad residual operator D with ``A = -D^T D`` (a factored eq. (3)).
 
-    ``E_a = 1/2 |D q|^2`` (eqs. 1-2): each triad contributes two rows
-    measuring how far it is from a similarity of its rest shape. Working with
-    D instead of A squares the condition number down (to O(n^2) rather than
-    O(n^4) for a rod of n nodes). Sparse ``(2m, 2n)``.
+    ``E_a = 1/2 |D q|^2`` (eqs. (1)-(2)): each triad contributes two rows
+    measuring how far it is from a similarity of its rest shape.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        ``(2m, 2n)``, m the number of triads.
     """
     c = as_rest(rest, closed)
     return _factor(len(c), *_pair_terms(c, closed))
 
 
-def asap_matrix(rest, closed: bool = False) -> ASAPMatrix:
+def asap_matrix(rest: ArrayLike, closed: bool = False) -> sp.csr_matrix:
     """The constant ASAP matrix A of eqs. (2)-(3), sparse ``(2n, 2n)``.
 
     ``A = sum_k A_k`` with ``A_k = L_k (c c^T + T c c^T T^T) L_k / (c^T L_k c) - L_k``.
     Only the 6x6 block of each triad is non-zero; with ``cb = L_k c`` (the
     triad's rest coordinates about its centroid) it is
     ``(cb cb^T + (T cb)(T cb)^T) / |cb|^2 - P`` where ``P = (I_3 - 11^T/3) (x) I_2``.
-    Assembled in O(n). ``closed=True`` wraps the triads (a ring, m = n).
-    The result is a ``csr_matrix`` that also carries the factor D of
-    :func:`asap_factor` as ``A.factor`` and the rest shape as ``A.rest``.
+    A plain matrix: for the servo Jacobian (9) of a long rod use
+    :class:`ASAPModel`, which also keeps the factor.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring (the triads wrap, m = n).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        The symmetric negative semidefinite matrix A.
     """
     c = as_rest(rest, closed)
-    terms = _pair_terms(c, closed)
-    A = ASAPMatrix(_assemble(len(c), closed, *terms))
-    A.factor = _factor(len(c), *terms)
-    A.rest = c
-    return A
+    return _assemble(len(c), closed, *_pair_terms(c, closed))
 
 
-def _residuals(q, rest, closed: bool, rigid: bool):
+def _residuals(q: ArrayLike, rest: ArrayLike, closed: bool, rigid: bool):
     """Per-triad fit residuals ``(q_i - q0) - M_k (c_i - c0)``, ``(m, 3, 2)``, and the triads.
 
     ``M_k`` is the least-squares similarity H_k (eq. 1) or, with ``rigid``, the
@@ -206,22 +293,52 @@ def _residuals(q, rest, closed: bool, rigid: bool):
     return qb - np.einsum("mij,mkj->mki", M, cb), tri, len(c)
 
 
-def asap_energy(q, rest, closed: bool = False) -> float:
+
+
+def asap_energy(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> float:
     """ASAP energy E_a of eq. (1), evaluated triad by triad.
 
     For each triad the least-squares similarity H_k is fitted in closed form
     and ``E_k = 1/2 sum_i |(q_i - q0) - H_k (c_i - c0)|^2``. This does not use
     A, so it checks eq. (2) ``E_a = -1/2 q^T A q`` independently.
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 2)`` current shape.
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    float
+        The energy [m^2].
     """
     r, _, _ = _residuals(q, rest, closed, rigid=False)
     return 0.5 * float(np.sum(r * r))
 
 
-def arap_energy(q, rest, closed: bool = False) -> float:
+def arap_energy(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> float:
     """ARAP energy: eq. (1) with the least-squares rotation R_k instead of H_k.
 
     By eq. (14), ``H_k = s_k R_k``: R_k has the angle of H_k. Where a triad is
     collapsed to a point (H_k = 0) any rotation is optimal and R_k = I is used.
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 2)`` current shape.
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    float
+        The energy [m^2].
     """
     r, _, _ = _residuals(q, rest, closed, rigid=True)
     return 0.5 * float(np.sum(r * r))
@@ -234,33 +351,75 @@ def _scatter(res: np.ndarray, tri: np.ndarray, n: int) -> np.ndarray:
     return g
 
 
-def asap_gradient(q, rest, closed: bool = False) -> np.ndarray:
-    """Gradient of the ASAP energy (1), ``dE_a/dq = -A q`` (eq. 4: ``f_a = A q``).
+def asap_gradient(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDArray[np.float64]:
+    """Gradient of the ASAP energy (1), ``dE_a/dq = -A q`` (eq. (4): ``f_a = A q``).
 
     Computed triad by triad: at the optimal H_k the gradient of E_k with
     respect to node i is the residual ``(q_i - q0) - H_k (c_i - c0)`` (the
-    fit's own variation vanishes). Returns ``(n, 2)``; ``g_H`` of Fig. 2.
+    fit's own variation vanishes). ``g_H`` of Fig. 2.
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 2)`` current shape.
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 2)`` gradient.
     """
     r, tri, n = _residuals(q, rest, closed, rigid=False)
     return _scatter(r, tri, n)
 
 
-def arap_gradient(q, rest, closed: bool = False) -> np.ndarray:
-    """Gradient of the ARAP energy (eq. (1) with R_k), ``(n, 2)``; ``g_R`` of Fig. 2.
+def arap_gradient(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDArray[np.float64]:
+    """Gradient of the ARAP energy (eq. (1) with R_k); ``g_R`` of Fig. 2.
 
     Per triad and node, ``(q_i - q0) - R_k (c_i - c0)`` with R_k the
-    least-squares rotation (eq. 14). Defined wherever H_k != 0.
+    least-squares rotation (eq. (14)). Defined wherever H_k != 0.
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 2)`` current shape.
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 2)`` gradient.
     """
     r, tri, n = _residuals(q, rest, closed, rigid=True)
     return _scatter(r, tri, n)
 
 
-def triad_scales(q, rest, closed: bool = False) -> np.ndarray:
-    """Scale s_k of each triad's least-squares similarity, eq. (14): H_k = s_k R_k.
+def triad_scales(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDArray[np.float64]:
+    """Scale s_k of each triad's least-squares similarity, eq. (14): ``H_k = s_k R_k``.
 
     ``s_k = sqrt(a_k^2 + b_k^2)``; s_k = 1 for every k means ASAP and ARAP
     agree (Sect. IV). For the bent isosceles triad of Fig. 2, s = cos(theta)
-    (eq. 15). Returns an ``(m,)`` array.
+    (eq. (15)).
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 2)`` current shape.
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(m,)`` scales, one per triad.
     """
     c = as_rest(rest, closed)
     x = as_points(q, "shape q", n=len(c))
@@ -269,16 +428,33 @@ def triad_scales(q, rest, closed: bool = False) -> np.ndarray:
     return np.hypot(a, b)
 
 
-def arap_hessian(q, rest, closed: bool = False) -> sp.csr_matrix:
-    """Hessian of the ARAP energy at ``q``, sparse ``(2n, 2n)`` (the shape-dependent
-    counterpart of -A; Sect. IV: ARAP "is a nonlinear model, and its Jacobian
-    depends on the current shape q").
+
+
+def arap_hessian(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> sp.csr_matrix:
+    """Hessian of the ARAP energy at ``q``: the shape-dependent counterpart of -A.
+
+    Sect. IV: ARAP "is a nonlinear model, and its Jacobian depends on the
+    current shape q".
 
     With the rotation eliminated, ``E_k = 1/2 |L_k q|^2 + 1/2 |L_k c|^2 - |v_k|``
     where ``v_k = ((L_k c) . q, (T L_k c) . q)``, so the triad block is
     ``L_k - z_k z_k^T / |v_k|`` with ``z_k = -b_k u_k + a_k w_k`` over ``|v_k|``
     (``u_k = L_k c``, ``w_k = T L_k c``, ``(a_k, b_k) = v_k``). A triad collapsed
     to a point (v_k = 0) contributes ``L_k`` only.
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 2)`` current shape.
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        ``(2n, 2n)`` Hessian.
     """
     c = as_rest(rest, closed)
     x = as_points(q, "shape q", n=len(c)).ravel()
@@ -302,23 +478,76 @@ def arap_hessian(q, rest, closed: bool = False) -> sp.csr_matrix:
     return sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(2 * n, 2 * n)).tocsr()
 
 
-def null_space_basis(rest, closed: bool = False) -> np.ndarray:
-    """The four motions with zero ASAP energy: ``(2n, 4)`` columns [t_x, t_y, c, T c].
-
-    Translations, the rest shape itself (uniform scaling about the origin)
-    and ``T c`` (rotation about the origin): a global similarity of the rest
-    shape leaves every triad similar to its rest, so ``A`` annihilates them
-    (eq. (3)).
-    """
-    c = as_rest(rest, closed)
+def _null_space(c: np.ndarray) -> np.ndarray:
     n = len(c)
     tx = np.tile([1.0, 0.0], n)
     ty = np.tile([0.0, 1.0], n)
     return np.stack([tx, ty, c.ravel(), (c @ S.T).ravel()], axis=1)
 
 
-def rod_length(q, closed: bool = False) -> float:
-    """Length of the polyline through the nodes (closing segment included for a ring)."""
-    x = as_points(q, "shape q", min_nodes=2)
-    seg = np.diff(x, axis=0, append=x[:1]) if closed else np.diff(x, axis=0)
-    return float(np.sum(np.hypot(seg[:, 0], seg[:, 1])))
+def null_space_basis(rest: ArrayLike, closed: bool = False) -> NDArray[np.float64]:
+    """The four motions with zero ASAP energy: ``(2n, 4)`` columns ``[t_x, t_y, c, T c]``.
+
+    Translations, the rest shape itself (uniform scaling about the origin)
+    and ``T c`` (rotation about the origin): a global similarity of the rest
+    shape leaves every triad similar to its rest, so ``A`` of eq. (3)
+    annihilates them.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(2n, 4)`` basis in the paper's stacking.
+    """
+    return _null_space(as_rest(rest, closed))
+
+
+def check_pinned(rest: ArrayLike, constrained: Sequence[int], closed: bool = False) -> None:
+    """Raise ValueError unless the constrained nodes pin the rod's shape (Sect. III, eq. (9)).
+
+    The ASAP energy is zero exactly on the similarities of the rest shape (a
+    4D null space: two translations, scaling and rotation, see
+    :func:`null_space_basis`). Fixing the gripped and anchored nodes pins the
+    shape, and makes the inverses in eq. (9) exist, iff no similarity other
+    than the identity keeps them all in place: at least two of them at
+    distinct rest positions. The test is free of units and of where the rod
+    lies (the basis is taken about the rest centroid, scaled by the rod's size).
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    constrained : sequence of int
+        Gripped and anchored nodes.
+    closed : bool, optional
+        A closed ring.
+
+    Raises
+    ------
+    ValueError
+        If the nodes do not pin the shape, with advice on what to add.
+    """
+    c = as_rest(rest, closed)
+    nodes = as_nodes(constrained, "constrained", len(c), allow_empty=True)
+    centred = c - c.mean(axis=0)
+    size = float(np.abs(centred).max())
+    N = _null_space(centred / size)
+    idx = dofs(nodes)
+    if idx.size == 0 or np.linalg.matrix_rank(N[idx], tol=1e-9) < 4:
+        raise ValueError(unpinned_message(len(nodes)))
+
+
+def unpinned_message(n_g: int) -> str:
+    """The sentence that explains an unpinned rod (eq. (9) is singular)."""
+    return (
+        f"the {n_g} gripped/anchored node(s) do not pin the rod's shape: with them fixed "
+        "the rod can still rotate or scale at no ASAP energy, so the Schur complement of "
+        "eq. (9) is singular. Grip or anchor at least two nodes at distinct places "
+        "(for example add an anchored node, or let the gripper hold two adjacent nodes)"
+    )

@@ -7,11 +7,13 @@ hollow circles, servoed nodes small solid green circles, gripped nodes big
 black hollow circles; anchored nodes are black squares, and a target angle
 (Figs 5-7) is a short red segment through its target.
 
-A run made of several control stages (Fig. 3 has two) is joined with
-:func:`concat_records`. The figure functions then take ``servoed`` and
-``targets`` either as one value used for the whole run or as a ``list`` (or
-``tuple``) with one entry per stage; a numpy array is always read as one
-value for every stage.
+The figures of a run take its :class:`asap.Record` and nothing else about
+roles: the record carries the rig (gripped and anchored nodes), the servoed
+nodes (or points between nodes) and the targets. A run made of several
+control stages (Fig. 3 has two) is joined with :func:`asap.concat_records`
+and each stage is drawn with its own servoed nodes and targets.
+
+matplotlib is needed here only: ``pip install asap[plots]``.
 
 Each drawn marker set carries a ``gid`` (``"rod"``, ``"nodes"``,
 ``"servoed"``, ``"targets"``, ``"target_angles"``, ``"gripped"``,
@@ -33,8 +35,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ._checks import as_points
-from .jacobian import points_at
-from .simulate import Record
+from .geometry import points_at
+from .loop.record import Record, StagedRecord, concat_records
 
 SERVOED = dict(marker="o", ls="none", color="tab:green", ms=5, zorder=4)
 TARGET = dict(marker="o", ls="none", mfc="none", mec="red", mew=1.3, ms=8, zorder=5)
@@ -49,101 +51,9 @@ __all__ = [
     "plot_error",
     "plot_shape",
     "plot_snapshots",
+    "plot_state",
     "plot_velocities",
 ]
-
-
-# ----------------------------------------------------------------------------
-# several control stages as one record
-# ----------------------------------------------------------------------------
-
-
-@dataclass
-class StagedRecord(Record):
-    """A :class:`asap.Record` made of consecutive control stages (see :func:`concat_records`).
-
-    ``stage`` ``(K+1,)`` holds the stage number (0, 1, ...) of every sample;
-    ``stage_targets`` the target of each stage. The inherited ``targets``
-    is the last stage's, as are ``residual`` and ``tol``; ``converged`` is
-    true when every stage converged.
-    """
-
-    stage: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
-    stage_targets: list = field(default_factory=list)
-    stage_tols: list = field(default_factory=list)
-    stage_converged: list = field(default_factory=list)
-
-    @property
-    def n_stages(self) -> int:
-        return len(self.stage_targets)
-
-    def stage_slices(self) -> list[slice]:
-        """The samples of each stage, as slices into ``t``, ``shapes``, ``errors``, ..."""
-        out = []
-        for k in range(self.n_stages):
-            idx = np.flatnonzero(self.stage == k)
-            out.append(slice(int(idx[0]), int(idx[-1]) + 1))
-        return out
-
-    @property
-    def stage_residuals(self) -> np.ndarray:
-        """``||e_s||`` at the end of each stage."""
-        norm = self.error_norm
-        return np.array([norm[s.stop - 1] for s in self.stage_slices()])
-
-
-def concat_records(records: Sequence[Record]) -> StagedRecord:
-    """Join consecutive control stages into one record (the two stages of Fig. 3, Sect. V-A).
-
-    Stage ``j + 1`` is assumed to start where stage ``j`` ended. Its times
-    are shifted by the end time of stage ``j``, so the time axis is
-    continuous: the instant of a stage switch appears twice, once as the
-    last sample of the old stage and once as the first sample of the new one
-    (where the error jumps because the servoed nodes and targets change).
-    Velocities, one per control step, are joined in order, so
-    ``len(velocities) == sum of the stages' steps``. The stages must servo
-    the same number of features with the same number of grippers.
-    """
-    records = list(records)
-    if not records:
-        raise ValueError("concat_records needs at least one record")
-    for j, r in enumerate(records):
-        if not isinstance(r, Record):
-            raise ValueError(f"stage {j} is a {type(r).__name__}, not an asap.Record")
-    first = records[0]
-    for j, r in enumerate(records[1:], start=1):
-        if r.errors.shape[1] != first.errors.shape[1]:
-            raise ValueError(
-                f"stage {j} servoes {r.errors.shape[1]} error components but stage 0 servoes "
-                f"{first.errors.shape[1]}: the stages of one record must servo the same number of features"
-            )
-        if r.shapes.shape[1:] != first.shapes.shape[1:]:
-            raise ValueError(f"stage {j} is a rod of {r.shapes.shape[1]} nodes, stage 0 of {first.shapes.shape[1]}")
-        if r.grippers.shape[1:] != first.grippers.shape[1:] or r.velocities.shape[1:] != first.velocities.shape[1:]:
-            raise ValueError(f"stage {j} has different grippers (or a different control law) than stage 0")
-    t, offset = [], 0.0
-    for r in records:
-        t.append(np.asarray(r.t, dtype=float) - r.t[0] + offset)
-        offset = t[-1][-1]
-    nv = first.velocities.shape[1:]
-    return StagedRecord(
-        t=np.concatenate(t),
-        shapes=np.concatenate([r.shapes for r in records]),
-        errors=np.concatenate([r.errors for r in records]),
-        velocities=np.concatenate([np.reshape(r.velocities, (-1, *nv)) for r in records]),
-        grippers=np.concatenate([r.grippers for r in records]),
-        s_min=np.concatenate([r.s_min for r in records]),
-        s_max=np.concatenate([r.s_max for r in records]),
-        length=np.concatenate([r.length for r in records]),
-        targets=records[-1].targets,
-        converged=all(r.converged for r in records),
-        tol=float(records[-1].tol),
-        plant_converged=np.concatenate([np.asarray(r.plant_converged, dtype=bool) for r in records]),
-        stage=np.concatenate([np.full(len(r.t), k, dtype=int) for k, r in enumerate(records)]),
-        stage_targets=[r.targets for r in records],
-        stage_tols=[float(r.tol) for r in records],
-        stage_converged=[bool(r.converged) for r in records],
-    )
 
 
 def _stages(record: Record) -> np.ndarray:
@@ -166,11 +76,11 @@ def _servoed_points(q: np.ndarray, servoed) -> np.ndarray:
     return points_at(q, servoed)
 
 
-def _per_stage(value, n_stages: int):
-    """Read ``value`` as one entry per stage (a list/tuple of ``n_stages`` array-likes) or as one shared value."""
-    if isinstance(value, (list, tuple)) and len(value) == n_stages and all(np.ndim(v) >= 1 for v in value):
-        return list(value)
-    return [value] * n_stages
+def _stage_targets(record: Record) -> list:
+    """The target of each stage (one entry for a one-stage record)."""
+    if isinstance(record, StagedRecord) and record.stage_targets:
+        return list(record.stage_targets)
+    return [record.targets]
 
 
 def _split_targets(targets, target_angles):
@@ -203,7 +113,7 @@ def plot_shape(
     ax: Axes,
     shape,
     *,
-    servoed: Sequence[int] | None = None,
+    servoed: Sequence[float] | None = None,
     targets=None,
     target_angles=None,
     gripped: Sequence[int] | None = None,
@@ -215,17 +125,52 @@ def plot_shape(
 ) -> Axes:
     """Draw one rod shape with its servoed, gripped and anchored nodes and the targets.
 
-    The xy panels of Fig. 3 (Sect. V-A) and Figs 5-10 (Sect. V-B): the rod
-    as a polyline; servoed nodes (or points at fractional node indices, see
+    The xy panels of Fig. 3 (Sect. V-A) and Figs 5-10 (Sect. V-B): the rod as a
+    polyline; servoed nodes (or points at fractional node indices, see
     :func:`asap.points_at`) as small solid green circles; ``targets``
     (``(k, 2)``, the flat stacking ``[x1, y1, ...]``, or a pose target
     ``[x, y, beta]``) as small red hollow circles; ``target_angles`` (one per
     target, radians) as a short red segment through each target (Figs 5-7);
-    gripped nodes as big black hollow circles; anchored nodes as black
-    squares. ``show_nodes`` marks every node with a dot. Sets an equal
-    aspect ratio and returns ``ax``.
+    gripped nodes as big black hollow circles; anchored nodes as black squares.
+    ``show_nodes`` marks every node with a dot. Sets an equal aspect ratio and
+    axis labels in metres; returns ``ax``. For a state of a run, see
+    :func:`plot_state`.
     """
     q = as_points(shape, "shape")
+    pts = None if servoed is None or not len(servoed) else _servoed_points(q, servoed)
+    return _draw(ax, q, pts, targets, target_angles, gripped, anchored, color, label, alpha, show_nodes)
+
+
+def plot_state(ax: Axes, record: Record, i: int = -1, **style) -> Axes:
+    """Draw the rod of a run at sample ``i`` with the run's own roles and targets.
+
+    The rig of the record gives the gripped and anchored nodes, its servoed
+    nodes (or points between nodes) and its targets the rest (for a
+    :class:`asap.StagedRecord`, those of the stage the sample belongs to).
+    ``style`` is passed to :func:`plot_shape` (``color``, ``label``, ``alpha``,
+    ``show_nodes``); ``roles=False`` draws the bare rod (e.g. a start shape in grey).
+    """
+    roles = style.pop("roles", True)
+    k = int(_stages(record)[i])
+    q = record.shapes[i]
+    if not roles:
+        return _draw(ax, q, None, None, None, None, None, **_style(style))
+    rig = record.rig
+    return _draw(
+        ax, q, record.points(i), _stage_targets(record)[k], None, rig.held, rig.anchored, **_style(style)
+    )
+
+
+def _style(style: dict) -> dict:
+    out = dict(color="0.3", label=None, alpha=1.0, show_nodes=False)
+    unknown = set(style) - set(out)
+    if unknown:
+        raise ValueError(f"unknown style keyword(s) {sorted(unknown)}: use {', '.join(out)}")
+    out.update(style)
+    return out
+
+
+def _draw(ax, q, points, targets, target_angles, gripped, anchored, color, label, alpha, show_nodes) -> Axes:
     line = ax.plot(q[:, 0], q[:, 1], "-", color=color, lw=2, label=label, alpha=alpha, zorder=2)[0]
     line.set_gid("rod")
     if show_nodes:
@@ -234,8 +179,8 @@ def plot_shape(
         ax.plot(*q[list(anchored)].T, alpha=alpha, **ANCHORED)[0].set_gid("anchored")
     if gripped is not None and len(gripped):
         ax.plot(*q[list(gripped)].T, alpha=alpha, **GRIPPED)[0].set_gid("gripped")
-    if servoed is not None and len(servoed):
-        ax.plot(*_servoed_points(q, servoed).T, alpha=alpha, **SERVOED)[0].set_gid("servoed")
+    if points is not None and len(points):
+        ax.plot(*np.asarray(points).T, alpha=alpha, **SERVOED)[0].set_gid("servoed")
     pts, ang = _split_targets(targets, target_angles)
     if pts is not None:
         ax.plot(pts[:, 0], pts[:, 1], alpha=alpha, **TARGET)[0].set_gid("targets")
@@ -248,6 +193,8 @@ def plot_shape(
             lc.set_gid("target_angles")
             ax.add_collection(lc)
     ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
     return ax
 
 
@@ -300,10 +247,6 @@ def _default_indices(record: Record, total: int) -> list[int]:
 def plot_snapshots(
     record: Record,
     *,
-    servoed,
-    gripped: Sequence[int],
-    anchored: Sequence[int] = (),
-    targets,
     indices: Sequence[int] | None = None,
     ncols: int = 3,
     axes=None,
@@ -312,21 +255,18 @@ def plot_snapshots(
     """Sequential xy plots of a run, as in the six panels of Fig. 3 (Sect. V-A).
 
     Each panel shows the rod at one sample (``indices`` into ``record.t``),
-    titled with its time, the servoed nodes, the targets and the gripped
-    (and anchored) nodes, with the same axis limits in every panel. By
-    default six samples are chosen, split evenly between the stages of a
-    :class:`StagedRecord`: each stage's first and last samples and, in
-    between, the samples where ``||e_s||`` has first covered equal parts of
-    its decrease. With two stages and ``ncols=3`` each row is one stage, as
-    in the paper. ``servoed`` and ``targets`` are one value or one entry per
-    stage (a list); ``stage_labels`` prefix the panel titles. ``axes`` (any
-    shape, at least as many as panels) draws into existing axes. Returns the
-    figure.
+    titled with its time, with the run's servoed nodes, targets and gripped
+    (and anchored) nodes (:func:`plot_state`) and the same axis limits in
+    every panel. By default six samples are chosen, split evenly between the
+    stages of a :class:`asap.StagedRecord`: each stage's first and last samples
+    and, in between, the samples where ``||e_s||`` has first covered equal
+    parts of its decrease. With two stages and ``ncols=3`` each row is one
+    stage, as in the paper. ``stage_labels`` prefix the panel titles. ``axes``
+    (any shape, at least as many as panels) draws into existing axes. Returns
+    the figure.
     """
     st = _stages(record)
-    n_st = int(st.max()) + 1
-    sv = _per_stage(servoed, n_st)
-    tg = _per_stage(targets, n_st)
+    tg = _stage_targets(record)
     idx = _default_indices(record, 6) if indices is None else [int(i) for i in indices]
     K = len(record.t)
     for i in idx:
@@ -347,21 +287,20 @@ def plot_snapshots(
     xlim, ylim = _limits(np.concatenate(pts))
     for ax, i in zip(ax_list, idx):
         k = st[i]
-        plot_shape(ax, record.shapes[i], servoed=sv[k], targets=tg[k], gripped=gripped, anchored=anchored)
+        plot_state(ax, record, i)
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)
         title = f"t = {record.t[i]:.1f} s"
         if stage_labels is not None:
             title = f"{stage_labels[k]}, {title}"
         ax.set_title(title, fontsize=10)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
         ax.grid(True, alpha=0.25)
     if axes is None:
         for ax in ax_list[len(idx) :]:
             ax.set_visible(False)
         has_angles = any(_split_targets(x, None)[1] is not None for x in tg if x is not None)
-        fig.legend(handles=_legend_handles(len(anchored) > 0, has_angles), loc="lower center", ncol=6, frameon=False)
+        handles = _legend_handles(len(record.rig.anchored) > 0, has_angles)
+        fig.legend(handles=handles, loc="lower center", ncol=6, frameon=False)
         fig.tight_layout(rect=(0, 0.07, 1, 1))
     return fig
 
@@ -463,33 +402,20 @@ def plot_velocities(axes, record: Record, *, labels: Sequence[str] | None = None
     return axes
 
 
-def animate(
-    record: Record,
-    *,
-    servoed,
-    gripped: Sequence[int],
-    anchored: Sequence[int] = (),
-    targets,
-    target_angles=None,
-    frames: int = 60,
-    interval: int = 80,
-) -> FuncAnimation:
+def animate(record: Record, *, frames: int = 60, interval: int = 80) -> FuncAnimation:
     """The rod moving over a run, as an animation (the paper's accompanying video; Figs 3, 5-10).
 
-    ``frames`` samples spread evenly over the run (always including the
-    first and last); each frame draws the shape as :func:`plot_shape` does,
-    titled with its time. ``servoed``, ``targets`` and ``target_angles`` are
-    one value or one entry per stage. In a notebook,
-    ``HTML(offline_jshtml(anim))`` gives a player whose slider scrubs through
-    the run. The figure is closed from pyplot so it is not shown twice.
+    ``frames`` samples spread evenly over the run (always including the first
+    and last); each frame draws the shape as :func:`plot_state` does, titled
+    with its time. In a notebook, ``HTML(offline_jshtml(anim))`` gives a player
+    whose slider scrubs through the run. The figure is closed from pyplot so it
+    is not shown twice.
     """
     if int(frames) < 1:
         raise ValueError(f"frames must be >= 1, got {frames!r}")
     st = _stages(record)
     n_st = int(st.max()) + 1
-    sv = _per_stage(servoed, n_st)
-    tg = _per_stage(targets, n_st)
-    ta = _per_stage(target_angles, n_st)
+    tg = _stage_targets(record)
     K = len(record.t)
     idx = np.unique(np.linspace(0, K - 1, min(int(frames), K)).round().astype(int))
     pts = [record.shapes.reshape(-1, 2)] + [_split_targets(x, None)[0] for x in tg if x is not None]
@@ -513,8 +439,8 @@ def animate(
     seg = np.diff(record.shapes[0], axis=0)
     half = 0.06 * max(float(np.hypot(seg[:, 0], seg[:, 1]).sum()), 1e-12)
     empty = np.zeros((0, 2))
-    anchored = list(anchored)
-    gripped = list(gripped)
+    anchored = list(record.rig.anchored)
+    gripped = list(record.rig.held)
 
     def draw(j):
         i = idx[j]
@@ -522,11 +448,11 @@ def animate(
         q = record.shapes[i]
         rod.set_data(q[:, 0], q[:, 1])
         for line, nodes in ((anc, anchored), (grp, gripped)):
-            pts = q[list(nodes)] if nodes is not None and len(nodes) else empty
+            pts = q[nodes] if len(nodes) else empty
             line.set_data(pts[:, 0], pts[:, 1])
-        pts = _servoed_points(q, sv[k]) if sv[k] is not None and len(sv[k]) else empty
+        pts = record.points(i)
         srv.set_data(pts[:, 0], pts[:, 1])
-        pts, angles = _split_targets(tg[k], ta[k])
+        pts, angles = _split_targets(tg[k], None)
         pts = empty if pts is None else pts
         tgt.set_data(pts[:, 0], pts[:, 1])
         if angles is None:

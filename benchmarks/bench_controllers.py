@@ -13,14 +13,13 @@ with the grippers moved):
   computed once before the loop (law (11): one small matrix-vector product
   with the constant -k J_sg^+; law (13): J_sp^+ e with J_sp = J_sg J_gp(beta)
   from one constant 4 x m matrix and a few scalars, see
-  ``ShapeController._lean_parts``);
-* online ARAP (:class:`asap.baselines.OnlineARAPController`):
+  :class:`asap.control.OfflineStep`);
+* online ARAP (``asap.make_controller("arap", ...)``, :class:`asap.OnlineARAP`):
   ``observe(shape)`` (the Schur complement of the ARAP Hessian at the sensed
   shape, banded Cholesky, O(n)) then ``velocity(...)``.
 
 Each is timed with ``timeit`` (best of several repeats of many calls) at
-n = 50, 200 and 1000, and the ratio online / ASAP is printed with whether
-ASAP is at least 100 times cheaper per step. Two more columns: "general",
+n = 50, 200 and 1000, and the ratio online / ASAP is printed. Two more columns: "general",
 the same controller with the lean path off (every input checked, J^+ e by an
 SVD: what non-array inputs cost), and "floor", the lean path's arithmetic
 with no input checks at all (a handful of NumPy calls: the least a
@@ -40,9 +39,7 @@ import timeit
 import numpy as np
 
 import asap
-from asap.baselines import OnlineARAPController
 
-GOAL = 100.0  # ASAP at least this many times cheaper per step
 REPEATS = 7
 
 
@@ -92,7 +89,7 @@ def measure(n: int, law: int):
     q_s = q[kw["servoed"]].copy()
     q_sd = q_s + 0.01  # any target: the cost does not depend on it
     asap_ctrl = asap.ShapeController(rest, **kw)
-    online = OnlineARAPController(rest, **kw)
+    online = asap.make_controller("arap", rest, **kw)
     v_a = asap_ctrl.velocity(q_s, q_sd, poses)  # warm up (law 11 caches -k J^+ on first call)
     online.observe(q)
     v_o = online.velocity(q_s, q_sd, poses)
@@ -107,22 +104,23 @@ def measure(n: int, law: int):
 
     # the same controller with its lean path switched off: every input checked, J^+ e by SVD
     general = asap.ShapeController(rest, **kw)
-    general._lean = None
+    general._step = None
 
     def general_step():
         general.velocity(q_s, q_sd, poses)
 
     # the floor: the lean path's arithmetic alone, with no input checks at all
     e = (q_s - q_sd).ravel()
-    lean = asap_ctrl._lean
+    lean = asap_ctrl._step
     if law == 11:
-        K3 = lean[2]
+        K3 = lean.F
 
         def floor_step():
             K3.dot((q_s - q_sd).ravel())
 
     else:
-        F, pa0, pa1, pb0, pb1, aa, ab2, bb = lean[2:10]
+        F, pa0, pa1, pb0, pb1 = lean.F, lean.pa0, lean.pa1, lean.pb0, lean.pb1
+        aa, ab2, bb = lean.aa, lean.ab2, lean.bb
         sin, cos = math.sin, math.cos
 
         def floor_step():
@@ -151,18 +149,12 @@ def main() -> int:
     print("ASAP = ShapeController.velocity; general = the same with its lean path off (checks + SVD);")
     print("floor = the lean path's arithmetic alone, no input checks")
     print(f"{'n':>5} {'law':>4} {'ASAP [us]':>10} {'(calls)':>8} {'general [us]':>13} {'floor [us]':>11} "
-          f"{'online ARAP [us]':>17} {'(calls)':>8} {'online/ASAP':>12} {'online/floor':>13}  ASAP >= {GOAL:.0f}x cheaper?")
-    verdict = {}
+          f"{'online ARAP [us]':>17} {'(calls)':>8} {'online/ASAP':>12} {'online/floor':>13}")
     for n in (50, 200, 1000):
         for law in (11, 13):
             t_a, n_a, t_g, t_f, t_o, n_o = measure(n, law)
-            ratio = t_o / t_a
-            ok = ratio >= GOAL
-            verdict[(n, law)] = ok
             print(f"{n:>5} {law:>4} {t_a:>10.1f} {n_a:>8} {t_g:>13.1f} {t_f:>11.1f} {t_o:>17.1f} {n_o:>8} "
-                  f"{ratio:>12.0f} {t_o / t_f:>13.0f}  {'yes' if ok else 'NO'}")
-    for law in (11, 13):
-        print(f"goal at n = 50, law ({law}): {'met' if verdict[(50, law)] else 'NOT met'}")
+                  f"{t_o / t_a:>12.0f} {t_o / t_f:>13.0f}")
     print(f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     return 0
 

@@ -1,4 +1,4 @@
-"""Time the offline model: asap_matrix + servo_jacobian for long rods.
+"""Time the offline model: ASAPModel + servo_jacobian for long rods.
 
 Set-up: a curved rod (an arc of 1 rad), two position grippers at the end
 nodes, three servoed nodes at 1/4, 1/2 and 3/4 of its length. Prints, for
@@ -34,7 +34,7 @@ def setup(n: int):
 
 
 def sparse_jacobian(c, g, s):
-    return asap.servo_jacobian(asap.asap_matrix(c), g, s)
+    return asap.servo_jacobian(asap.ASAPModel(c), g, s)
 
 
 def dense_jacobian(c, g, s):

@@ -1,4 +1,4 @@
-"""The controllers the ASAP Jacobian is compared with (:mod:`asap.baselines`).
+"""The Jacobian sources the ASAP Jacobian is compared with (:mod:`asap.control.sources`).
 
 Each controller is run in closed loop on both simulated rods (the ARAP rod of
 Sect. V-A and the elastic rod) with law (11) and law (13), towards targets
@@ -16,15 +16,9 @@ import pytest
 import scipy.sparse as sp
 
 import asap
-from asap.baselines import (
-    CONTROLLERS,
-    BroydenController,
-    DiminishingRigidityController,
-    OnlineARAPController,
-    OracleController,
-    make_controller,
-)
-from asap.benchmark import Settings, make_plant, rest_shape
+from asap import CONTROLLERS, Broyden, DiminishingRigidity, OnlineARAP, Oracle, make_controller
+from asap import arc_rod as rest_shape
+from asap.benchmark import Settings, make_plant
 
 N = 20
 SETTINGS = Settings(n=N)
@@ -157,12 +151,12 @@ def test_online_arap_jacobian_is_the_schur_complement_of_the_arap_hessian(family
     rest, setup, _, plant = reachable("elastic", family)  # any deformed shape will do
     shape = plant.shape.copy()
     ctrl = controller("arap", rest, setup)
-    assert isinstance(ctrl, OnlineARAPController)
+    assert isinstance(ctrl.source, OnlineARAP)
     ctrl.observe(shape, None)
     # independent route: eq. (9) applied to -H (H the sparse ARAP Hessian at the shape),
     # through the generic Schur-complement branch of servo_jacobian
     H = asap.arap_hessian(shape, rest)
-    Jsg = asap.servo_jacobian(sp.csr_matrix(-H), ctrl.gripped + ctrl.anchored, ctrl.servoed)
+    Jsg = asap.schur_servo_jacobian(sp.csr_matrix(-H), ctrl.gripped + ctrl.anchored, ctrl.servoed)
     Jsg = Jsg[:, : 2 * len(ctrl.gripped)]
     if family == "ends":
         J = ctrl.jacobian()
@@ -174,7 +168,7 @@ def test_online_arap_jacobian_is_the_schur_complement_of_the_arap_hessian(family
         Jsg = Jsg @ Jgp
     assert np.allclose(J, Jsg, rtol=1e-8, atol=1e-10 * np.abs(Jsg).max())
     # and it is not the offline ASAP Jacobian: the shape is deformed
-    assert not np.allclose(ctrl._Jg, ctrl.J_sg, atol=1e-3)
+    assert not np.allclose(ctrl.source._Jg, controller("asap", rest, setup).J_sg, atol=1e-3)
 
 
 def plant_fd_jacobian(plant, rest, setup, state, eps=1e-6) -> np.ndarray:
@@ -206,7 +200,7 @@ def test_oracle_jacobian_is_the_derivative_of_the_plant_equilibrium(plant_kind, 
         i, j = setup["grippers"][0]
         state = asap.gripper_pose(plant.shape[i], plant.shape[j])[None]
     ctrl = controller("oracle", rest, setup, plant)
-    assert isinstance(ctrl, OracleController)
+    assert isinstance(ctrl.source, Oracle)
     ctrl.observe(plant.shape, state)
     J = ctrl.jacobian(state if family == "pose" else None)
     Jfd = plant_fd_jacobian(plant, rest, setup, state)
@@ -239,7 +233,7 @@ def test_diminishing_rigidity_closed_form_law_11(k):
     rest = rest_shape(N, 1.0, 1.0)
     setup = SETUPS["ends"]
     ctrl = controller("dr", rest, setup, k=k)
-    assert isinstance(ctrl, DiminishingRigidityController)
+    assert isinstance(ctrl.source, DiminishingRigidity)
     J = ctrl.jacobian()
     for a, s in enumerate(setup["servoed"]):
         for h, g in enumerate(setup["gripped"]):
@@ -257,8 +251,7 @@ def test_diminishing_rigidity_closed_form_law_13(k):
     i, j = setup["grippers"][0]
     pose = asap.gripper_pose(rest[i], rest[j]) + np.array([0.02, -0.01, 0.1])
     q_s = rest[setup["servoed"]] + 0.01
-    ctrl.velocity(q_s, q_s + 0.01, pose[None])  # the rotation column uses the last sensed points
-    J = ctrl.jacobian(pose[None])
+    J = ctrl.jacobian(pose[None], q_s)  # the rotation column uses the sensed points
     s = setup["servoed"][0]
     w = np.exp(-k * min(arc_length_reference(rest, s, i), arc_length_reference(rest, s, j)))
     assert np.allclose(J[:, :2], w * np.eye(2))
@@ -278,7 +271,7 @@ def test_diminishing_rigidity_closed_form_law_13(k):
 def test_broyden_update_satisfies_the_secant_condition(family, alpha):
     rest, setup, _, plant = reachable("arap", family, moves=3)
     ctrl = controller("broyden", rest, setup, alpha=alpha)
-    assert isinstance(ctrl, BroydenController)
+    assert isinstance(ctrl.source, Broyden)
     rng = np.random.default_rng(7)
 
     def state_of(q):
@@ -317,6 +310,7 @@ def test_broyden_starts_from_diminishing_rigidity():
     assert np.array_equal(b.jacobian(), d.jacobian())
     b.observe(rest, rest[setup["gripped"]])
     assert np.array_equal(b.jacobian(), d.jacobian())
+    assert isinstance(b.source.start, DiminishingRigidity)
 
 
 def test_sensed_nodes():

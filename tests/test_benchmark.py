@@ -17,7 +17,7 @@ import asap
 from asap import benchmark as B
 
 N = B.SETTINGS.n
-SHORT = dataclasses.replace(B.SETTINGS, steps=40)  # same rods, fewer control steps
+SHORT = dataclasses.replace(B.SETTINGS, loop=B.SETTINGS.loop.replace(steps=40))  # same rods, fewer steps
 
 
 @pytest.fixture(scope="module")
@@ -122,8 +122,8 @@ def test_save_and_load_round_trip(arap_tasks, tmp_path):
 
 def test_imperfect_rest_moves_interior_nodes_sideways_by_the_amplitude():
     for curvature in (0.0, 1.5):
-        rest = B.rest_shape(N, 1.0, curvature)
-        bent = B.imperfect_rest(rest, 1e-6)
+        rest = asap.arc_rod(N, 1.0, curvature)
+        bent = asap.imperfect_rest(rest, 1e-6)
         d = bent - rest
         assert np.all(d[[0, -1]] == 0.0)
         # sideways: perpendicular to the polyline's tangent at each interior node
@@ -132,23 +132,23 @@ def test_imperfect_rest_moves_interior_nodes_sideways_by_the_amplitude():
         off = np.hypot(d[:, 0], d[:, 1])
         assert 1e-7 < off.max() < 5e-6 and np.median(off[1:-1]) < 1.5e-6  # Gaussian, sigma 1 um
         assert np.any(d[1:-1] @ np.array([0.0, 1.0]) > 0) and np.any(d[1:-1] @ np.array([0.0, 1.0]) < 0)
-        assert np.array_equal(bent, B.imperfect_rest(rest, 1e-6))  # seeded
-    assert np.array_equal(B.imperfect_rest(rest, 0.0), rest)
+        assert np.array_equal(bent, asap.imperfect_rest(rest, 1e-6))  # seeded
+    assert np.array_equal(asap.imperfect_rest(rest, 0.0), rest)
     with pytest.raises(ValueError, match="amplitude"):
-        B.imperfect_rest(rest, -1e-6)
+        asap.imperfect_rest(rest, -1e-6)
     # the tasks' rods rest there
     task = B.Task(0, "arap", "ends", 1.5, [5], [0, N - 1], None, [], [], [])
-    assert np.array_equal(task.rest(), B.imperfect_rest(B.rest_shape(N, 1.0, 1.5)))
+    assert np.array_equal(task.rest(), asap.imperfect_rest(asap.arc_rod(N, 1.0, 1.5)))
 
 
 def test_imperfection_picks_the_side_a_pushed_straight_rod_buckles_to():
     # a straight rod pushed end to end: without the imperfection the side would come from
     # round-off; with it, a nudge of 1e-12 m (far above round-off) does not change the side
-    rest = B.rest_shape(N, 1.0, 0.0)
+    rest = asap.arc_rod(N, 1.0, 0.0)
     goal = np.array([[0.0, 0.0], [0.9, 0.0]])
     sides = set()
     for eps in (0.0, 1e-12, -1e-12):
-        plant = B.make_plant("elastic", B.imperfect_rest(rest), [0, N - 1])
+        plant = B.make_plant("elastic", asap.imperfect_rest(rest), [0, N - 1])
         plant.shape = plant.shape + eps * np.c_[np.zeros(N), np.sin(np.pi * np.arange(N) / (N - 1))]
         for s in np.linspace(0.0, 1.0, 11)[1:]:
             q = plant.equilibrium((1 - s) * rest[[0, N - 1]] + s * goal)
@@ -186,20 +186,15 @@ def test_run_one_measures_what_it_says(arap_tasks):
     # independently: the same closed loop through asap.simulate
     rest = task.rest()
     plant = B.make_plant("arap", rest, task.constrained)
-    from asap.baselines import make_controller
-
-    ctrl = make_controller("oracle", rest, task.servoed, gripped=task.gripped, anchored=task.anchored, plant=plant)
-    rec = asap.simulate(
-        ctrl, plant, np.asarray(task.targets), dt=SHORT.dt, steps=SHORT.steps, tol=SHORT.tol,
-        max_speed=SHORT.max_speed, max_strain=SHORT.max_strain,
-    )
+    ctrl = asap.make_controller("oracle", rest, task.servoed, gripped=task.gripped, anchored=task.anchored, plant=plant)
+    rec = asap.simulate(ctrl, plant, np.asarray(task.targets), SHORT.loop)
     assert r.steps == rec.steps and r.success == rec.converged
     final = np.hypot(*(rec.shapes[-1][task.servoed] - np.asarray(task.targets)).T).max()
     assert r.final_error == pytest.approx(final, rel=1e-12)
     path = sum(np.hypot(*(rec.grippers[k + 1] - rec.grippers[k]).T).sum() for k in range(rec.steps))
     assert r.path_length == pytest.approx(path, rel=1e-12)
     assert r.sensed_nodes == N and r.step_time_us > 0
-    assert B.run_one(task, "asap", "clean", dataclasses.replace(SHORT, steps=2)).sensed_nodes == len(task.servoed)
+    assert B.run_one(task, "asap", "clean", dataclasses.replace(SHORT, loop=SHORT.loop.replace(steps=2))).sensed_nodes == len(task.servoed)
 
 
 def test_same_result_compares_only_the_deterministic_fields():

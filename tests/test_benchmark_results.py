@@ -15,8 +15,8 @@ from itertools import product
 import numpy as np
 import pytest
 
+import asap
 from asap import benchmark as B
-from asap.simulate import simulate as asap_simulate
 
 
 def run(plant="arap", task=0, controller="asap", condition="clean", success=True, steps=10, **kw):
@@ -70,26 +70,19 @@ def test_blocked_means_failed_before_the_budget():
     assert not B.is_blocked(run(success=False, steps=50), step_budget=50)
 
 
-def test_blocked_agrees_with_the_simulation_record(monkeypatch):
+def test_blocked_agrees_with_the_simulation_record():
     """A run of the benchmark that the strain limit stops, and one that it does not:
     is_blocked on the stored metrics says what Record.blocked says."""
-    records = []
-    real = B.simulate
-
-    def recording(*args, **kw):
-        rec = real(*args, **kw)
-        records.append(rec)
-        return rec
-
-    monkeypatch.setattr(B, "simulate", recording)
-    rest = B.rest_shape(B.SETTINGS.n, B.SETTINGS.length, 0.0)
+    rest = asap.arc_rod(B.SETTINGS.n, B.SETTINGS.length, 0.0)
     n = B.SETTINGS.n
     # grippers at both ends; two servoed nodes 0.49 m apart along the rod asked to be 0.9 m
     # apart: the controller pulls, and the force-limited robot must stop
     far = B.Task(0, "arap", "ends", 0.0, [10, 29], [0, n - 1], None, [], [], [[0.0, 0.1], [0.9, 0.1]])
     near_target = rest[[10, 29]] + [[0.0, 0.01], [0.0, 0.01]]
     near = replace(far, targets=near_target.tolist())
-    results = [asdict(B.run_one(t, "asap", "clean")) for t in (far, near)]
+    runs = [B.replay(t, "asap", "clean") for t in (far, near)]
+    results = [asdict(r) for r, _ in runs]
+    records = [rec for _, rec in runs]
     assert [rec.blocked for rec in records] == [True, False]
     assert [B.is_blocked(r) for r in results] == [True, False]
     assert not results[0]["success"] and results[0]["steps"] < B.STEP_BUDGET
@@ -151,17 +144,6 @@ def test_pick_reruns_is_seeded_cheap_and_spread():
     assert B.pick_reruns(runs, 3, max_steps=0) == []
 
 
-def test_markdown_table_text():
-    text = B.markdown_table([["a", "1"], ["bb", "22"]], ["name", "value"], "lr")
-    assert text == "| name | value |\n| :-- | --: |\n| a | 1 |\n| bb | 22 |"
-    with pytest.raises(ValueError, match="one entry per column"):
-        B.markdown_table([["a"]], ["name", "value"])
-    with pytest.raises(ValueError, match="one entry per column"):
-        B.markdown_table([["a", "1"]], ["name", "value"], "l")
-    with pytest.raises(ValueError, match="l, r or c"):
-        B.markdown_table([["a", "1"]], ["name", "value"], "lx")
-
-
 def test_headline_table_cells_counted_by_hand():
     runs = []
     for task, (ok, steps) in enumerate([(True, 10), (True, 20), (False, 300)]):
@@ -170,22 +152,69 @@ def test_headline_table_cells_counted_by_hand():
     runs.append(run("arap", 0, "arap", "clean", success=True, steps=7))
     text = B.headline_table(runs, plants=("arap",), controllers=("asap", "arap"), conditions=("clean", "noise"),
                             plant_labels={"arap": "ARAP rod"}, controller_labels={"arap": "online ARAP"})
-    lines = text.splitlines()
+    lines = text.to_markdown().splitlines()
     assert lines[0] == "| plant | controller | clean | noise | tasks |"
     assert lines[2] == "| ARAP rod | asap | 67 % (15) | 0 % (–) | 3 |"
     assert lines[3] == "| ARAP rod | online ARAP | 100 % (7) | – | 1 |"
     assert len(lines) == 4
 
 
-def test_load_results_checks_the_keys(tmp_path):
-    good = {k: [] for k in B.RESULT_KEYS}
+def _payload(runs):
+    sweeps = {"arap": {"dr_k": [], "broyden_alpha": []}}
+    return B.results_payload(B.SETTINGS, sweeps, {"arap": {"k": 5.0, "alpha": 0.1}}, runs, 1.0, sweep_tasks=20)
+
+
+def test_write_then_load_results_round_trips(tmp_path):
+    runs = full_grid(TASKS)
+    payload = _payload(runs)
     path = tmp_path / "results.json"
-    path.write_text(json.dumps(good))
-    assert B.load_results(str(path)) == good
-    del good["sweeps"], good["table"]
-    path.write_text(json.dumps(good))
-    with pytest.raises(ValueError, match="lacks sweeps, table"):
+    B.write_results(payload, str(path))
+    back = B.load_results(str(path))
+    assert back["results"] == runs
+    assert B.Settings.from_dict(back["settings"]) == B.SETTINGS
+    assert back["sweep_setup"] == {"tasks": 20, "k_values": list(B.K_VALUES), "alpha_values": list(B.ALPHA_VALUES)}
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda p: p.pop("sweeps") and p.pop("table"), "lacks sweeps, table"),
+        (lambda p: p["results"][0].pop("steps"), "run 0 must have the keys"),
+        (lambda p: p["results"][1].update(extra=1), "run 1 must have the keys"),
+        (lambda p: p["results"][2].update(steps="12"), "run 2 has a non-integer 'steps'"),
+        (lambda p: p["results"][0].update(success=1), "non-boolean 'success'"),
+        (lambda p: p["results"][0].update(final_error=None), "non-numeric 'final_error'"),
+        (lambda p: p["settings"].pop("EA"), "benchmark settings must be a dict"),
+        (lambda p: p["settings"]["loop"].update(steps=2.5), "steps must be a whole number"),
+        (lambda p: p.update(results={}), "'results' must be a list"),
+    ],
+)
+def test_load_results_checks_the_schema(tmp_path, damage, message):
+    payload = json.loads(json.dumps(_payload(full_grid(TASKS))))
+    damage(payload)
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(payload))
+    with pytest.raises(ValueError, match=message):
         B.load_results(str(path))
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda d: d.pop("servoed"), "missing \\['servoed'\\]"),
+        (lambda d: d.update(colour="red"), "unknown \\['colour'\\]"),
+        (lambda d: d.update(id="3"), "'id' has the wrong type"),
+        (lambda d: d.update(plant="fem"), "unknown plant"),
+    ],
+)
+def test_load_tasks_checks_every_task(tmp_path, damage, message):
+    path = tmp_path / "tasks.json"
+    B.save_tasks(TASKS["arap"], str(path))
+    data = json.loads(path.read_text())
+    damage(data[1])
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="task 1: .*" + message):
+        B.load_tasks(str(path))
 
 
 @pytest.mark.parametrize("plant,controller", list(product(["arap"], ["asap", "dr"])))
@@ -212,4 +241,3 @@ def test_replay_returns_the_record_of_the_same_run():
     assert np.isclose(rec.point_errors()[-1].max(), result.final_error, rtol=1e-12)
     centre = rec.grippers[:, :2]
     assert np.isclose(np.hypot(*np.diff(centre, axis=0).T).sum(), result.path_length, rtol=1e-12)
-    assert B.simulate is asap_simulate  # the module is left as it was

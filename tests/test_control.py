@@ -184,19 +184,20 @@ def test_scalar_gain_equals_its_matrix(k, seed):
 def test_matrix_gains_weight_the_velocity():
     rng = np.random.default_rng(7)
     rest = _curved(10)
-    A = asap.asap_matrix(rest)
+    M = asap.ASAPModel(rest)
+    A = M.A
     e = 0.05 * rng.standard_normal((2, 2))
     # law (11): v = -K J^+ e with a non-uniform (symmetric positive definite) gain
     K = np.diag([1.0, 2.0, 3.0, 4.0]) + 0.3 * (np.eye(4, k=1) + np.eye(4, k=-1))
     ctrl = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=K)
-    J = asap.servo_jacobian(A, [0, 9], [2, 7])
+    J = asap.servo_jacobian(M, [0, 9], [2, 7])
     np.testing.assert_allclose(ctrl.velocity(rest[[2, 7]] + e, rest[[2, 7]]).ravel(), -K @ np.linalg.pinv(J) @ e.ravel())
     # law (13): v = -K J_sp^+ e, K weighting translation and rotation differently
     Kp = np.diag([1.0, 1.0, 0.2])
     ctrl13 = asap.ShapeController(rest, [4], grippers=[(8, 9)], anchored=[0], gain=[1.0, 1.0, 0.2])
     pose = asap.gripper_pose(rest[8], rest[9])
     lg = np.hypot(*(rest[9] - rest[8]))
-    J_sp = asap.servo_jacobian(A, [8, 9, 0], [4])[:, :4] @ asap.gripper_jacobian(pose[2], lg)
+    J_sp = asap.servo_jacobian(M, [8, 9, 0], [4])[:, :4] @ asap.gripper_jacobian(pose[2], lg)
     v = ctrl13.velocity(rest[[4]] + e[:1], rest[[4]], gripper_poses=[pose])
     np.testing.assert_allclose(v.ravel(), -Kp @ np.linalg.pinv(J_sp) @ e[0], atol=1e-12)
 
@@ -218,8 +219,9 @@ def test_anchored_nodes_are_held_still_but_not_commanded():
     ctrl = asap.ShapeController(rest, servoed, gripped=gripped, anchored=anchored)
     v = ctrl.velocity(rest[servoed] + 0.01, rest[servoed])
     assert v.shape == (2, 2)  # one row per gripped node; none for the anchor
-    A = asap.asap_matrix(rest)
-    np.testing.assert_allclose(ctrl.J_sg, asap.servo_jacobian(A, gripped + anchored, servoed)[:, :4], atol=1e-12)
+    M = asap.ASAPModel(rest)
+    A = M.A
+    np.testing.assert_allclose(ctrl.J_sg, asap.servo_jacobian(M, gripped + anchored, servoed)[:, :4], atol=1e-12)
     free_ctrl = asap.ShapeController(rest, servoed, gripped=gripped)
     assert np.abs(ctrl.J_sg - free_ctrl.J_sg).max() > 1e-2  # the anchor changes J
     # independent check: differences of the minimised equilibrium with the anchor held at rest
@@ -239,8 +241,9 @@ def test_ring_controller():
     rest = ring_points(12, 2.0, 0.2, 11, (1.0, 1.0))
     gripped, servoed = [0, 4, 8], [2, 10]
     ctrl = asap.ShapeController(rest, servoed, gripped=gripped, closed=True)
-    A = asap.asap_matrix(rest, closed=True)
-    np.testing.assert_allclose(ctrl.J_sg, asap.servo_jacobian(A, gripped, servoed))
+    M = asap.ASAPModel(rest, closed=True)
+    A = M.A
+    np.testing.assert_allclose(ctrl.J_sg, asap.servo_jacobian(M, gripped, servoed))
     # the open rod through the same nodes behaves differently (no closing triads)
     open_ctrl = asap.ShapeController(rest, servoed, gripped=gripped)
     assert np.abs(open_ctrl.J_sg - ctrl.J_sg).max() > 1e-3
@@ -319,7 +322,7 @@ def test_lean_velocity_equals_the_pseudo_inverse_law(servoed, law, gain):
     g = np.linspace(0.5, 1.5, size) if gain == "diag" else gain
     ctrl = asap.ShapeController(rest, servoed, gain=g, **kw)
     if law == 11 or gain != "diag":
-        assert ctrl._lean is not None  # the set-ups the lean path is for
+        assert ctrl._step is not None  # the set-ups the lean path is for
     rng = np.random.default_rng(len(servoed) + law)
     for _ in range(50):
         q_s = rest[servoed] + 0.1 * rng.standard_normal((len(servoed), 2))
@@ -358,25 +361,35 @@ def test_lean_velocity_rejects_what_the_checked_path_rejects():
 
 
 def test_lean_law_13_falls_back_when_the_rotation_column_is_in_the_translation_span():
-    # a J_sg whose rotation columns a, b lie in range(T): J_sp is rank 2 for every beta,
-    # so J_sp^+ is the minimum-norm pseudo-inverse, which the SVD path must give
-    rest = _curved(14)
-    ctrl = asap.ShapeController(rest, [4, 9], grippers=[(12, 13)], anchored=[0, 1], gain=0.8)
+    # a J_sg whose rotation columns a, b lie in range(T): J_sp is rank 2 for every beta, so the
+    # lean step must decline (return None) and leave J_sp^+ to the checked SVD path
+    from types import SimpleNamespace
+
+    from asap.control import OfflineStep
+    from asap.features import Positions
+
     rng = np.random.default_rng(3)
     T = rng.standard_normal((4, 2))
     D = T @ rng.standard_normal((2, 2))  # J1 - J2 in range(T)
-    ctrl.J_sg = np.hstack([(T + D) / 2, (T - D) / 2])
-    ctrl._pose_parts = None
-    ctrl._lean = ctrl._lean_parts()
-    assert ctrl._lean is not None
-    q_s, q_sd = rest[[4, 9]], rest[[4, 9]] + 0.05
+    J_sg = np.hstack([(T + D) / 2, (T - D) / 2])
+    rig = asap.Rig(grippers=[(12, 13)], anchored=[0, 1])
+    source = SimpleNamespace(J_sg=J_sg, rig=rig, servoed=(4, 9), grip_lengths=np.array([0.1]))
+    step = OfflineStep.build(source, Positions(2), 0.8 * np.eye(3))
+    assert step is not None
+    q_s = np.zeros((2, 2))
+    q_sd = q_s + 0.05
     for beta in (0.0, 0.7, -2.0):
         poses = np.array([[0.1, 0.2, beta]])
-        J = ctrl.jacobian(poses)
+        J = J_sg @ asap.gripper_poses_jacobian(poses, [0.1])
         assert np.linalg.matrix_rank(J) == 2
-        np.testing.assert_allclose(
-            ctrl.velocity(q_s, q_sd, poses).ravel(), _reference_velocity(ctrl, q_s, q_sd, poses), rtol=1e-8, atol=1e-12
-        )
+        assert step(q_s, q_sd, poses) is None
+    # and where J_sp has full rank, the step is the pseudo-inverse law
+    full = SimpleNamespace(J_sg=rng.standard_normal((4, 4)), rig=rig, servoed=(4, 9), grip_lengths=np.array([0.1]))
+    step = OfflineStep.build(full, Positions(2), 0.8 * np.eye(3))
+    poses = np.array([[0.1, 0.2, 0.7]])
+    J = full.J_sg @ asap.gripper_poses_jacobian(poses, [0.1])
+    expected = -0.8 * np.linalg.pinv(J) @ (q_s - q_sd).ravel()
+    np.testing.assert_allclose(step(q_s, q_sd, poses).ravel(), expected, rtol=1e-9, atol=1e-12)
 
 
 # --------------------------------------------------------------------------

@@ -31,7 +31,7 @@ from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
 from asap import ARAPRod, straight_rod
-from asap.elastic import ElasticRod
+from asap import ElasticRod
 
 L, EI = 1.0, 1.0
 EA_STIFF = 1e6  # nearly inextensible: EA L^2 / EI = 1e6
@@ -381,7 +381,7 @@ def test_escape_side_does_not_hang_on_round_off():
     # positive, the first of those within 1e-6 of the largest magnitude, so a mode whose
     # largest entries tie with opposite signs (an antisymmetric mode) gets the same sign
     # whichever of them round-off makes a hair larger
-    from asap._newton import fix_sign
+    from asap.plants._newton import fix_sign
 
     v = np.array([0.1, -0.5, 0.3, 0.5, -0.2])
     for eps in (0.0, 1e-12, -1e-12):

@@ -15,7 +15,8 @@ import asap
 N = 8
 C = asap.straight_rod(N, 1.0)
 ARC = np.stack([np.sin(np.linspace(0, 2, N)), 1 - np.cos(np.linspace(0, 2, N))], axis=1)
-A = asap.asap_matrix(ARC)
+M = asap.ASAPModel(ARC)
+A = M.A
 
 
 def _with(c, row, col, value):
@@ -72,9 +73,9 @@ CASES = {
         "shape",
     ),
     "plant positions with wrong rows": (lambda: asap.ASAPRod(ARC, [0, N - 1]).equilibrium(ARC[[0]]), "2 points"),
-    "A not square": (lambda: asap.servo_jacobian(np.zeros((4, 6)), [0], [1]), "square"),
-    "A of odd size": (lambda: asap.servo_jacobian(np.zeros((5, 5)), [0], [1]), "2n x 2n"),
-    "A one-dimensional": (lambda: asap.servo_jacobian(np.zeros(16), [0, 7], [1]), "square"),
+    "A not square": (lambda: asap.schur_servo_jacobian(np.zeros((4, 6)), [0], [1]), "square"),
+    "A of odd size": (lambda: asap.schur_servo_jacobian(np.zeros((5, 5)), [0], [1]), "2n x 2n"),
+    "A one-dimensional": (lambda: asap.schur_servo_jacobian(np.zeros(16), [0, 7], [1]), "square"),
     "gripper pose of length 2": (lambda: asap.gripped_nodes_from_pose([1, 2], 1.0), "pose"),
     "straight rod origin of length 3": (lambda: asap.straight_rod(5, 1.0, origin=(0, 0, 0)), "origin"),
     # ---- NaN and infinity -------------------------------------------------------
@@ -91,7 +92,7 @@ CASES = {
     "NaN in gripper_poses": (lambda: law13().velocity(ARC[[3]], ARC[[3]], gripper_poses=[[np.nan, 0, 0]]), "NaN"),
     "inf in gripper_poses": (lambda: law13().velocity(ARC[[3]], ARC[[3]], gripper_poses=[[0, 0, np.inf]]), "infinite"),
     "NaN in plant positions": (lambda: asap.ASAPRod(ARC, [0, 7]).equilibrium([[0, 0], [np.nan, 1]]), "NaN"),
-    "NaN in A": (lambda: asap.servo_jacobian(np.full((16, 16), np.nan), [0, 7], [1]), "NaN"),
+    "NaN in A": (lambda: asap.schur_servo_jacobian(np.full((16, 16), np.nan), [0, 7], [1]), "NaN"),
     "NaN gripper angle": (lambda: asap.gripper_jacobian(np.nan, 1.0), "finite"),
     "NaN gripper pose": (lambda: asap.gripped_nodes_from_pose([0, np.nan, 0], 1.0), "finite"),
     "NaN gripped node": (lambda: asap.gripper_pose([1, np.nan], [1, 1]), "NaN"),
@@ -121,14 +122,14 @@ CASES = {
         "same place",
     ),
     # ---- node indices -----------------------------------------------------------
-    "gripped node out of range": (lambda: asap.servo_jacobian(A, [0, N], [3]), "out of range"),
-    "servoed node out of range": (lambda: asap.servo_jacobian(A, [0, 7], [99]), "out of range"),
-    "negative node": (lambda: asap.servo_jacobian(A, [0, -1], [3]), "out of range"),
-    "repeated gripped node": (lambda: asap.servo_jacobian(A, [0, 0, 7], [3]), "listed twice"),
+    "gripped node out of range": (lambda: asap.servo_jacobian(M, [0, N], [3]), "out of range"),
+    "servoed node out of range": (lambda: asap.servo_jacobian(M, [0, 7], [99]), "out of range"),
+    "negative node": (lambda: asap.servo_jacobian(M, [0, -1], [3]), "out of range"),
+    "repeated gripped node": (lambda: asap.servo_jacobian(M, [0, 0, 7], [3]), "listed twice"),
     "repeated servoed node": (lambda: asap.partition(N, [0, 7], [3, 3]), "listed twice"),
-    "non-integer node": (lambda: asap.servo_jacobian(A, [0, 1.5], [3]), "integer"),
-    "string node": (lambda: asap.servo_jacobian(A, [0, "a"], [3]), "integer"),
-    "boolean node": (lambda: asap.servo_jacobian(A, [0, True], [3]), "integer"),
+    "non-integer node": (lambda: asap.servo_jacobian(M, [0, 1.5], [3]), "integer"),
+    "string node": (lambda: asap.servo_jacobian(M, [0, "a"], [3]), "integer"),
+    "boolean node": (lambda: asap.servo_jacobian(M, [0, True], [3]), "integer"),
     "nested node list": (lambda: asap.ShapeController(ARC, [3], gripped=[[0, 7]]), "integer"),
     "controller node out of range": (lambda: asap.ShapeController(ARC, [3], gripped=[0, N]), "out of range"),
     "controller negative anchor": (lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], anchored=[-2]), "out of range"),
@@ -139,7 +140,7 @@ CASES = {
     "plant negative node": (lambda: asap.ASAPRod(ARC, [-1, 0]), "out of range"),
     "gripper node out of range": (lambda: asap.ShapeController(ARC, [3], grippers=[(N - 1, N)]), "out of range"),
     # ---- roles ------------------------------------------------------------------
-    "gripped and servoed": (lambda: asap.servo_jacobian(A, [0, 7], [7]), "also"),
+    "gripped and servoed": (lambda: asap.servo_jacobian(M, [0, 7], [7]), "also"),
     "gripped and servoed (partition)": (lambda: asap.partition(N, [0, 7], [0]), "one role"),
     "gripped and servoed (controller)": (lambda: asap.ShapeController(ARC, [7], gripped=[0, 7]), "also servoed"),
     "anchored and gripped": (lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], anchored=[7]), "also gripped"),
@@ -152,26 +153,27 @@ CASES = {
     "a node in two grippers": (lambda: asap.ShapeController(ARC, [3], grippers=[(5, 6), (6, 7)]), "node 6"),
     "no servoed node": (lambda: asap.ShapeController(ARC, [], gripped=[0, 7]), "servoed"),
     "servoed None": (lambda: asap.ShapeController(ARC, None, gripped=[0, 7]), "servoed"),
-    "no servoed node (jacobian)": (lambda: asap.servo_jacobian(A, [0, 7], []), "servoed"),
-    "no gripped node (jacobian)": (lambda: asap.servo_jacobian(A, [], [3]), "gripped"),
+    "no servoed node (jacobian)": (lambda: asap.servo_jacobian(M, [0, 7], []), "servoed"),
+    "no gripped node (jacobian)": (lambda: asap.servo_jacobian(M, [], [3]), "gripped"),
     "no constrained node (plant)": (lambda: asap.ASAPRod(ARC, []), "constrained"),
     # ---- gripping that does not pin the shape -----------------------------------
     "one gripped node (controller)": (lambda: asap.ShapeController(ARC, [3], gripped=[0]), "pin"),
     "one gripped node (plant)": (lambda: asap.ASAPRod(ARC, [5]), "pin"),
-    "one gripped node (sparse asap_matrix)": (lambda: asap.servo_jacobian(A, [0], [3]), "pin"),
-    "one gripped node (dense matrix)": (lambda: asap.servo_jacobian(A.toarray(), [0], [3]), "pin"),
-    "one gripped node (plain sparse matrix)": (lambda: asap.servo_jacobian(sp.csr_matrix(A), [0], [3]), "pin"),
+    "one gripped node (model)": (lambda: asap.servo_jacobian(M, [0], [3]), "pin"),
+    "plain matrix to servo_jacobian": (lambda: asap.servo_jacobian(A, [0, 7], [3]), "ASAPModel"),
+    "one gripped node (dense matrix)": (lambda: asap.schur_servo_jacobian(A.toarray(), [0], [3]), "pin"),
+    "one gripped node (plain sparse matrix)": (lambda: asap.schur_servo_jacobian(sp.csr_matrix(A), [0], [3]), "pin"),
     "one interior gripped node, all servoed (dense)": (
-        lambda: asap.servo_jacobian(A.toarray(), [2], [0, 1, 3, 4, 5, 6, 7]),
+        lambda: asap.schur_servo_jacobian(A.toarray(), [2], [0, 1, 3, 4, 5, 6, 7]),
         "pin",
     ),
     "one gripped node (ring, dense)": (
-        lambda: asap.servo_jacobian(asap.asap_matrix(RING_CLOSED_TWICE[:-1], closed=True).toarray(), [0], [3]),
+        lambda: asap.schur_servo_jacobian(asap.asap_matrix(RING_CLOSED_TWICE[:-1], closed=True).toarray(), [0], [3]),
         "pin",
     ),
-    "two gripped nodes at one place (asap_matrix)": (lambda: asap.servo_jacobian(asap.asap_matrix(LOOP), [0, 4], [2]), "pin"),
+    "two gripped nodes at one place (asap_matrix)": (lambda: asap.servo_jacobian(asap.ASAPModel(LOOP), [0, 4], [2]), "pin"),
     "two gripped nodes at one place (dense)": (
-        lambda: asap.servo_jacobian(asap.asap_matrix(LOOP).toarray(), [0, 4], [2]),
+        lambda: asap.schur_servo_jacobian(asap.asap_matrix(LOOP).toarray(), [0, 4], [2]),
         "pin",
     ),
     "two gripped nodes at one place (controller)": (lambda: asap.ShapeController(LOOP, [2], gripped=[0, 4]), "pin"),
@@ -251,8 +253,8 @@ def test_an_open_rod_may_end_where_it_starts():
 
 
 def test_integer_valued_floats_are_accepted_as_nodes():
-    J = asap.servo_jacobian(A, [0, 7.0], [np.int64(3)])
-    np.testing.assert_allclose(J, asap.servo_jacobian(A, [0, 7], [3]))
+    J = asap.servo_jacobian(M, [0, 7.0], [np.int64(3)])
+    np.testing.assert_allclose(J, asap.servo_jacobian(M, [0, 7], [3]))
 
 
 def test_unpinned_message_names_the_remedy():
@@ -290,13 +292,13 @@ def test_asymmetric_matrix_is_rejected():
     A = asap.asap_matrix(asap.straight_rod(8, 1.0)).toarray()
     A[0, 3] += 0.1
     with pytest.raises(ValueError, match="symmetric"):
-        asap.servo_jacobian(A, [0, 7], [3])
+        asap.schur_servo_jacobian(A, [0, 7], [3])
 
 
 def test_plain_matrix_with_too_many_servoed_nodes_is_rejected_not_exhausting_memory():
     import scipy.sparse as sp
 
     n = 2100
-    A = sp.csr_matrix(asap.asap_matrix(asap.straight_rod(n, 1.0)))  # plain: no factor
+    A = asap.asap_matrix(asap.straight_rod(n, 1.0))  # a plain matrix: the Schur route
     with pytest.raises(ValueError, match="too many"):
-        asap.servo_jacobian(A, [0, n - 1], list(range(1, n - 1)))
+        asap.schur_servo_jacobian(A, [0, n - 1], list(range(1, n - 1)))

@@ -65,14 +65,15 @@ def test_servo_jacobian_is_derivative_of_minimised_equilibrium(r: Rest, grip, se
     rng = np.random.default_rng(seed)
     others = [i for i in range(r.n) if i not in gripped]
     servoed = [int(i) for i in rng.choice(others, size=min(3, len(others)), replace=False)]
-    A = asap.asap_matrix(r.c, closed=r.closed)
-    J = asap.servo_jacobian(A, gripped, servoed)
+    M = asap.ASAPModel(r.c, closed=r.closed)
+    A = M.A
+    J = asap.servo_jacobian(M, gripped, servoed)
     assert J.shape == (2 * len(servoed), 2 * len(gripped))
     h = 0.05 * np.ptp(r.c, axis=0).max()
     J_fd = _fd_jacobian(r.c, r.closed, gripped, servoed, h)
     np.testing.assert_allclose(J, J_fd, atol=1e-6)
     # the plain dense matrix (Schur-complement route) gives the same J
-    np.testing.assert_allclose(asap.servo_jacobian(A.toarray(), gripped, servoed), J_fd, atol=1e-6)
+    np.testing.assert_allclose(asap.schur_servo_jacobian(A.toarray(), gripped, servoed), J_fd, atol=1e-6)
 
 
 @given(r=rests(4, 30), seed=seeds)
@@ -84,9 +85,10 @@ def test_two_gripped_nodes_move_the_rod_by_a_similarity(r: Rest, seed):
     servoed = [k for k in range(r.n) if k not in (i, j)]
     rng.shuffle(servoed)
     expected = ref_similarity_map(r.c, i, j)[dofs(servoed)]
-    A = asap.asap_matrix(r.c, closed=r.closed)
-    np.testing.assert_allclose(asap.servo_jacobian(A, [i, j], servoed), expected, atol=1e-7)
-    np.testing.assert_allclose(asap.servo_jacobian(A.toarray(), [i, j], servoed), expected, atol=1e-7)
+    M = asap.ASAPModel(r.c, closed=r.closed)
+    A = M.A
+    np.testing.assert_allclose(asap.servo_jacobian(M, [i, j], servoed), expected, atol=1e-7)
+    np.testing.assert_allclose(asap.schur_servo_jacobian(A.toarray(), [i, j], servoed), expected, atol=1e-7)
 
 
 def _moderate_rest(kind: str, n: int) -> tuple[np.ndarray, bool]:
@@ -103,7 +105,8 @@ def _moderate_rest(kind: str, n: int) -> tuple[np.ndarray, bool]:
 @pytest.mark.parametrize("kind", ["arc", "polyline", "ring"])
 def test_factor_route_agrees_with_schur_route(kind, n):
     c, closed = _moderate_rest(kind, n)
-    A = asap.asap_matrix(c, closed=closed)
+    M = asap.ASAPModel(c, closed=closed)
+    A = M.A
     setups = [
         ([0, n - 1], [n // 3, n // 2, 2 * n // 3]),
         ([0, 1, n - 2, n - 1], list(range(3, n - 3, 7))),
@@ -111,9 +114,9 @@ def test_factor_route_agrees_with_schur_route(kind, n):
         ([n - 2, n - 1, 0], [n // 2]),
     ]
     for gripped, servoed in setups:
-        J_factor = asap.servo_jacobian(A, gripped, servoed)
-        J_dense = asap.servo_jacobian(A.toarray(), gripped, servoed)
-        J_sparse = asap.servo_jacobian(sp.csr_matrix(A), gripped, servoed)  # no factor attached
+        J_factor = asap.servo_jacobian(M, gripped, servoed)
+        J_dense = asap.schur_servo_jacobian(A.toarray(), gripped, servoed)
+        J_sparse = asap.schur_servo_jacobian(sp.csr_matrix(A), gripped, servoed)  # no factor attached
         scale = max(1.0, np.abs(J_factor).max())
         np.testing.assert_allclose(J_dense, J_factor, atol=1e-7 * scale)
         np.testing.assert_allclose(J_sparse, J_factor, atol=1e-7 * scale)
@@ -133,11 +136,12 @@ def test_straight_rod_held_at_both_ends_interpolates_linearly(n):
     servoed = sorted({1, n // 3, n // 2, n - 2} - {0, n - 1}) or [1]
     if n > 100:
         servoed = sorted(set(servoed) | set(range(1, n - 1, max(1, n // 50))))
-    A = asap.asap_matrix(c)
-    J = asap.servo_jacobian(A, [0, n - 1], servoed)
+    M = asap.ASAPModel(c)
+    A = M.A
+    J = asap.servo_jacobian(M, [0, n - 1], servoed)
     np.testing.assert_allclose(J, _interpolation(n, servoed), atol=1e-6)
     if n <= 400:
-        J_dense = asap.servo_jacobian(A.toarray(), [0, n - 1], servoed)
+        J_dense = asap.schur_servo_jacobian(A.toarray(), [0, n - 1], servoed)
         np.testing.assert_allclose(J_dense, _interpolation(n, servoed), atol=1e-6)
 
 
@@ -150,7 +154,7 @@ def test_long_rod_with_three_grips_reproduces_similarities():
     c = arc_points(n, 1.0, 1.0, 0.0, (0.0, 0.0))
     gripped = [0, n // 2, n - 1]
     servoed = [1, n // 4, 3 * n // 4, n - 2]
-    J = asap.servo_jacobian(asap.asap_matrix(c), gripped, servoed)
+    J = asap.servo_jacobian(asap.ASAPModel(c), gripped, servoed)
     N = asap.null_space_basis(c)
     np.testing.assert_allclose(J @ N[dofs(gripped)], N[dofs(servoed)], atol=1e-6)
 
@@ -165,16 +169,16 @@ def test_jacobian_covariance_under_similarities_of_the_rest(r: Rest, theta, t, l
     n = r.n
     gripped, servoed = [0, n // 2, n - 1], [1, n // 3, n - 2]
     servoed = [s for s in dict.fromkeys(servoed) if s not in gripped]
-    J = asap.servo_jacobian(asap.asap_matrix(r.c, closed=r.closed), gripped, servoed)
+    J = asap.servo_jacobian(asap.ASAPModel(r.c, closed=r.closed), gripped, servoed)
     R = rot(theta)
     moved = r.c @ R.T + np.asarray(t)
-    J_moved = asap.servo_jacobian(asap.asap_matrix(moved, closed=r.closed), gripped, servoed)
+    J_moved = asap.servo_jacobian(asap.ASAPModel(moved, closed=r.closed), gripped, servoed)
     Rs, Rg = np.kron(np.eye(len(servoed)), R), np.kron(np.eye(len(gripped)), R)
     np.testing.assert_allclose(J_moved, Rs @ J @ Rg.T, atol=1e-8)
     translated = r.c + np.asarray(t)
-    J_tr = asap.servo_jacobian(asap.asap_matrix(translated, closed=r.closed), gripped, servoed)
+    J_tr = asap.servo_jacobian(asap.ASAPModel(translated, closed=r.closed), gripped, servoed)
     np.testing.assert_allclose(J_tr, J, atol=1e-8)
-    J_scaled = asap.servo_jacobian(asap.asap_matrix(lam * r.c, closed=r.closed), gripped, servoed)
+    J_scaled = asap.servo_jacobian(asap.ASAPModel(lam * r.c, closed=r.closed), gripped, servoed)
     np.testing.assert_allclose(J_scaled, J, atol=1e-8)
 
 
@@ -183,10 +187,11 @@ def test_rows_follow_servoed_and_columns_follow_gripped(r: Rest, seed):
     rng = np.random.default_rng(seed)
     nodes = rng.permutation(r.n)
     gripped, servoed = [int(v) for v in nodes[:3]], [int(v) for v in nodes[3:6]]
-    A = asap.asap_matrix(r.c, closed=r.closed)
-    J = asap.servo_jacobian(A, gripped, servoed)
+    M = asap.ASAPModel(r.c, closed=r.closed)
+    A = M.A
+    J = asap.servo_jacobian(M, gripped, servoed)
     ps, pg = rng.permutation(3), rng.permutation(3)
-    J_perm = asap.servo_jacobian(A, [gripped[i] for i in pg], [servoed[i] for i in ps])
+    J_perm = asap.servo_jacobian(M, [gripped[i] for i in pg], [servoed[i] for i in ps])
     np.testing.assert_allclose(J_perm, J[dofs(ps)][:, dofs(pg)], atol=1e-10)
 
 
@@ -196,7 +201,7 @@ def test_jacobian_reproduces_rigid_motions_of_the_grip(r: Rest, seed):
     rng = np.random.default_rng(seed)
     nodes = rng.permutation(r.n)
     gripped, servoed = [int(v) for v in nodes[:3]], [int(v) for v in nodes[3:]]
-    J = asap.servo_jacobian(asap.asap_matrix(r.c, closed=r.closed), gripped, servoed)
+    J = asap.servo_jacobian(asap.ASAPModel(r.c, closed=r.closed), gripped, servoed)
     N = asap.null_space_basis(r.c, closed=r.closed)
     np.testing.assert_allclose(J @ N[dofs(gripped)], N[dofs(servoed)], atol=1e-8 * (1 + np.abs(N).max()))
 

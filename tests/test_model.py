@@ -78,7 +78,9 @@ def test_asap_matrix_matches_literal_eq3(r: Rest):
     A = asap.asap_matrix(r.c, closed=r.closed)
     assert sp.issparse(A) and A.shape == (2 * r.n, 2 * r.n)
     np.testing.assert_allclose(A.toarray(), ref_asap_matrix(r.c, r.closed), atol=1e-10)
-    np.testing.assert_array_equal(A.rest, r.c)
+    model = asap.ASAPModel(r.c, closed=r.closed)
+    np.testing.assert_array_equal(model.rest, r.c)
+    assert (model.A != A).nnz == 0 and model.n == r.n and model.closed == r.closed
 
 
 def test_asap_matrix_is_sparse_banded():
@@ -126,7 +128,8 @@ def test_factor_reproduces_A(r: Rest):
     assert sp.issparse(D) and D.shape == (2 * m, 2 * r.n)
     A = asap.asap_matrix(r.c, closed=r.closed)
     np.testing.assert_allclose((-(D.T @ D)).toarray(), A.toarray(), atol=1e-12)
-    np.testing.assert_allclose((-(A.factor.T @ A.factor)).toarray(), A.toarray(), atol=1e-12)
+    model = asap.ASAPModel(r.c, closed=r.closed)
+    np.testing.assert_allclose((-(model.D.T @ model.D)).toarray(), A.toarray(), atol=1e-12)
 
 
 @pytest.mark.parametrize("fold", [np.pi, np.pi - 1e-4, 3.0])

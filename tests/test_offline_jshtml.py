@@ -138,7 +138,7 @@ def test_an_animation_of_a_run_plays_offline():
     ctrl = asap.ShapeController(rest, [3], gripped=[0, 7])
     plant = asap.ARAPRod(rest, [0, 7])
     rec = asap.simulate(ctrl, plant, rest[[3]] + [0.0, 0.05], steps=5)
-    a = plots.animate(rec, servoed=[3], gripped=[0, 7], targets=rec.targets, frames=3)
+    a = plots.animate(rec, frames=3)
     html = plots.offline_jshtml(a)
     assert len(_frames(html)) == 3
     assert not re.search(r"https?://", html)

@@ -166,7 +166,7 @@ def test_plot_shape_pose_target_and_minimal_call():
 
 def test_plot_snapshots_one_stage(two_stages):
     r1, _ = two_stages
-    fig = plots.plot_snapshots(r1, servoed=[3, 8], gripped=GRIPPED, targets=r1.targets)
+    fig = plots.plot_snapshots(r1)
     assert isinstance(fig, Figure)
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert len(panels) == 6
@@ -191,10 +191,7 @@ def test_plot_snapshots_two_stages_per_stage_targets(two_stages):
     r1, _ = two_stages
     r2 = run([2, 9], [[0.2, 0.15], [0.7, 0.15]], steps=20, start=r1.shapes[-1])
     rec = plots.concat_records([r1, r2])
-    fig = plots.plot_snapshots(
-        rec, servoed=[[3, 8], [2, 9]], gripped=GRIPPED, targets=[r1.targets, r2.targets],
-        stage_labels=["stage 1", "stage 2"],
-    )
+    fig = plots.plot_snapshots(rec, stage_labels=["stage 1", "stage 2"])
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert len(panels) == 6
     for k, ax in enumerate(panels):
@@ -203,15 +200,13 @@ def test_plot_snapshots_two_stages_per_stage_targets(two_stages):
         assert ax.get_title().startswith(f"stage {stage + 1}, t = ")
     # explicit indices into existing axes
     fig2, axs = plt.subplots(1, 2)
-    out = plots.plot_snapshots(
-        rec, servoed=[[3, 8], [2, 9]], gripped=GRIPPED, targets=[r1.targets, r2.targets], indices=[0, -1], axes=axs
-    )
+    out = plots.plot_snapshots(rec, indices=[0, -1], axes=axs)
     assert out is fig2
     np.testing.assert_array_equal(by_gid(axs[1], "servoed")[0].get_xydata(), r2.shapes[-1][[2, 9]])
     with pytest.raises(ValueError, match="outside"):
-        plots.plot_snapshots(rec, servoed=[3, 8], gripped=GRIPPED, targets=r1.targets, indices=[10_000])
+        plots.plot_snapshots(rec, indices=[10_000])
     with pytest.raises(ValueError, match="need 3 axes"):
-        plots.plot_snapshots(rec, servoed=[3, 8], gripped=GRIPPED, targets=r1.targets, indices=[0, 1, 2], axes=axs)
+        plots.plot_snapshots(rec, indices=[0, 1, 2], axes=axs)
 
 
 # --------------------------------------------------------------------------
@@ -298,7 +293,7 @@ def test_plot_velocities_law11_and_law13(two_stages, pose_record):
 
 def test_animate_frames_and_html(two_stages, pose_record):
     r1, _ = two_stages
-    anim = plots.animate(r1, servoed=[3, 8], gripped=GRIPPED, targets=r1.targets, frames=5, interval=50)
+    anim = plots.animate(r1, frames=5, interval=50)
     assert isinstance(anim, FuncAnimation)
     html = anim.to_jshtml()
     assert html.count("frames[") >= 5  # five embedded frames
@@ -308,11 +303,11 @@ def test_animate_frames_and_html(two_stages, pose_record):
     assert len(by_gid(ax, "targets")[0].get_xdata()) == 2
     # a pose target brings its angle segment
     anim = plots.animate(
-        pose_record, servoed=[5, 6], gripped=[N - 2, N - 1], anchored=[0, 1], targets=pose_record.targets, frames=2
+        pose_record, frames=2
     )
     anim.to_jshtml()
     ax = anim._fig.axes[0]
     assert len(by_gid(ax, "target_angles")[0].get_segments()) == 1
     assert len(by_gid(ax, "anchored")[0].get_xdata()) == 2
     with pytest.raises(ValueError, match="frames"):
-        plots.animate(r1, servoed=[3, 8], gripped=GRIPPED, targets=r1.targets, frames=0)
+        plots.animate(r1, frames=0)

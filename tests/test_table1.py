@@ -229,11 +229,12 @@ def test_arap_jacobian_matches_the_plants_implicit_derivative():
     e, geo = T.experiment(7), T.GEOMETRIES[7]
     plant = geo.plant()
     q = geo.shape(plant=plant)
-    Jq = plant.equilibrium_jacobian()  # (2n, 8): columns x, y of the anchored pair, then the gripped pair
+    Jq = plant.equilibrium_jacobian()  # (2n, 8): columns x, y of the gripped pair, then the anchored pair
+    assert plant.constrained == [*geo.gripper, *geo.anchored]
     Jgp = asap.gripper_jacobian(geo.grip[2], geo.segment)
     nodes, W = asap.rod_points(geo.servoed, geo.n)  # the points between nodes: W @ q[nodes]
     rows = np.ravel([[2 * i, 2 * i + 1] for i in nodes])
-    expected = np.kron(W, np.eye(2)) @ Jq[rows][:, 4:8] @ Jgp
+    expected = np.kron(W, np.eye(2)) @ Jq[rows][:, 0:4] @ Jgp
     J = T.arap_jacobian(geo, e, q, geo.grip)
     np.testing.assert_allclose(J, expected, atol=1e-5 * np.abs(expected).max())
 

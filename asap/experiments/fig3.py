@@ -28,10 +28,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from numpy.typing import NDArray
+
 from ..control import ShapeController
-from ..model import straight_rod
-from ..rods import ARAPRod
-from ..simulate import Record, simulate
+from ..geometry import straight_rod
+from ..loop import LoopSettings, Record, simulate
+from ..plants import ARAPRod, fd_equilibrium_jacobian
+from ..rig import Rig
+
+__all__ = [
+    "AGGRESSIVE",
+    "GRIPPED",
+    "LENGTH",
+    "LOOP",
+    "N",
+    "RIG",
+    "STAGES",
+    "Fig3Stage",
+    "plant_servo_jacobian",
+    "reference_targets",
+    "rest_shape",
+    "run_fig3",
+]
 
 N = 60
 """Number of nodes of the rod (Sect. V-A)."""
@@ -39,6 +57,10 @@ LENGTH = 1.0
 """Rest length of the rod [m] (Sect. V-A)."""
 GRIPPED = (0, N - 1)
 """The two grippers hold the end nodes (Sect. V-A)."""
+RIG = Rig.both_ends(N)
+"""Position grippers at the two end nodes, law (11) (Sect. V-A)."""
+LOOP = LoopSettings(dt=0.05, steps=1000, tol=1e-4)
+"""The closed loop of the chapter: control period 0.05 s, at most 1000 steps, stop at 0.1 mm."""
 
 
 @dataclass(frozen=True)
@@ -56,7 +78,7 @@ class Fig3Stage:
     grippers: tuple[tuple[float, float], tuple[float, float]]
 
     @property
-    def target_array(self) -> np.ndarray:
+    def target_array(self) -> NDArray[np.float64]:
         return np.array(self.targets, dtype=float)
 
 
@@ -72,12 +94,12 @@ AGGRESSIVE = Fig3Stage(servoed=(19, 40), targets=((0.640, 0.309), (0.360, 0.309)
 """A stage beyond the paper's: the grippers cross over and the rod curls into a loop (tight bending)."""
 
 
-def rest_shape(n: int = N, length: float = LENGTH) -> np.ndarray:
+def rest_shape(n: int = N, length: float = LENGTH) -> NDArray[np.float64]:
     """The straight rest shape of Sect. V-A: ``n`` nodes on the x axis from (0, 0) to (length, 0)."""
     return straight_rod(n, length)
 
 
-def reference_targets(stages=STAGES, n: int = N, moves: int = 60) -> list[np.ndarray]:
+def reference_targets(stages=STAGES, n: int = N, moves: int = 60) -> list[NDArray[np.float64]]:
     """Where the servoed nodes of each stage are when the grippers are at the stage's ``grippers``.
 
     This is how the targets of :data:`STAGES` were generated (Sect. V-A
@@ -90,11 +112,11 @@ def reference_targets(stages=STAGES, n: int = N, moves: int = 60) -> list[np.nda
     stage.
     """
     rest = rest_shape(n)
-    gripped = [0, n - 1]
-    plant = ARAPRod(rest, gripped)
+    rig = Rig.both_ends(n)
+    plant = ARAPRod(rest, rig)
     out = []
     for stage in stages:
-        start = plant.shape[gripped].copy()
+        start = rig.state(plant.shape)
         end = np.asarray(stage.grippers, dtype=float)
         for a in np.linspace(0.0, 1.0, int(moves) + 1)[1:]:
             q = plant.equilibrium((1.0 - a) * start + a * end)
@@ -103,9 +125,7 @@ def reference_targets(stages=STAGES, n: int = N, moves: int = 60) -> list[np.nda
 
 
 def run_fig3(
-    dt: float = 0.05,
-    steps: int = 1000,
-    tol: float = 1e-4,
+    settings: LoopSettings = LOOP,
     *,
     gain: float = 1.0,
     stages=STAGES,
@@ -113,46 +133,49 @@ def run_fig3(
 ) -> list[Record]:
     """Run the stages of Fig. 3 (Sect. V-A) in sequence; one :class:`asap.Record` per stage.
 
-    A single :class:`asap.ARAPRod` (``n`` nodes, 1 m, straight at rest,
-    gripped at its end nodes) is the simulated rod. Each stage builds a
-    :class:`asap.ShapeController` (law (11), gain ``gain``, J_sg of eq. (9)
-    from the rest shape) for its servoed nodes and runs
-    :func:`asap.simulate` with time step ``dt`` [s] until ``||e_s|| <= tol``
-    [m] or ``steps`` steps. Stage 2 starts from the shape where stage 1
-    ended (the same plant object, so its solver warm-starts there).
+    A single :class:`asap.ARAPRod` (``n`` nodes, 1 m, straight at rest, gripped
+    at its end nodes) is the simulated rod. Each stage builds a
+    :class:`asap.ShapeController` (law (11), gain ``gain``, J_sg of eq. (9) from
+    the rest shape) for its servoed nodes and runs :func:`asap.simulate` with
+    ``settings`` (default :data:`LOOP`). Stage 2 starts from the shape where
+    stage 1 ended (the same plant object, so its solver warm-starts there).
+
+    Parameters
+    ----------
+    settings : LoopSettings, optional
+        The closed loop.
+    gain : float, optional
+        Gain k_g of law (11).
+    stages : sequence of Fig3Stage, optional
+        The stages to run.
+    n : int, optional
+        Number of nodes.
+
+    Returns
+    -------
+    list of Record
     """
     rest = rest_shape(n)
-    gripped = [0, n - 1]
-    plant = ARAPRod(rest, gripped)
+    rig = Rig.both_ends(n)
+    plant = ARAPRod(rest, rig)
     records = []
     for stage in stages:
-        ctrl = ShapeController(rest, list(stage.servoed), gripped=gripped, gain=gain)
-        records.append(simulate(ctrl, plant, stage.target_array, dt=dt, steps=steps, tol=tol))
+        ctrl = ShapeController(rest, list(stage.servoed), rig, gain=gain)
+        records.append(simulate(ctrl, plant, stage.target_array, settings))
     return records
 
 
-def plant_servo_jacobian(plant, shape, servoed, h: float = 1e-6) -> np.ndarray:
+def plant_servo_jacobian(plant, shape, servoed, h: float = 1e-6) -> NDArray[np.float64]:
     """The plant's own servo Jacobian at ``shape``, by central differences (compare eq. (9)).
 
-    ``d q_s / d q_g`` of the quasi-static plant (e.g. :class:`asap.ARAPRod`,
-    the rod the controller does not know) at the equilibrium ``shape``:
-    each constrained coordinate is moved by ``+-h`` and the plant re-solved
-    from ``shape``. Returns ``(2 n_s, 2 n_c)`` in the paper's stacking, with
-    columns in the order of ``plant.constrained``. The plant's ``shape`` is
-    restored afterwards.
+    ``d q_s / d q_g`` of the quasi-static plant (e.g. :class:`asap.ARAPRod`, the
+    rod the controller does not know) at the equilibrium ``shape``, with
+    :func:`asap.plants.fd_equilibrium_jacobian`: each constrained coordinate is
+    moved by ``+-h`` and the plant re-solved from ``shape``. Returns
+    ``(2 n_s, 2 n_c)`` in the paper's stacking, with columns in the order of
+    ``plant.constrained``. The plant's ``shape`` is restored afterwards.
     """
     q = np.array(shape, dtype=float)
     sv = list(servoed)
     p = q[plant.constrained].ravel()
-    saved = plant.shape.copy()
-    J = np.empty((2 * len(sv), p.size))
-    for j in range(p.size):
-        cols = []
-        for sign in (1.0, -1.0):
-            plant.shape = q.copy()
-            pj = p.copy()
-            pj[j] += sign * h
-            cols.append(plant.equilibrium(pj.reshape(-1, 2))[sv].ravel())
-        J[:, j] = (cols[0] - cols[1]) / (2.0 * h)
-    plant.shape = saved
-    return J
+    return fd_equilibrium_jacobian(plant, q, p, lambda x: x.reshape(-1, 2), lambda qq: qq[sv].ravel(), h=h)

@@ -23,9 +23,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._checks import as_points
-from .model import S
-from .rods import _NewtonPlant
+from numpy.typing import ArrayLike
+
+from .._checks import as_points
+from ..geometry import S
+from ..rig import Rig
+from ._newton import _NewtonPlant
+
+__all__ = ["ElasticRod"]
 
 
 class ElasticRod(_NewtonPlant):
@@ -45,8 +50,8 @@ class ElasticRod(_NewtonPlant):
 
     def __init__(
         self,
-        rest,
-        constrained: Sequence[int],
+        rest: ArrayLike,
+        constrained: Sequence[int] | Rig,
         closed: bool = False,
         EA: float = 1e4,
         EI: float = 1.0,

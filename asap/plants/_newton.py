@@ -16,6 +16,10 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import scipy.linalg as la
 
+from .._checks import as_points, dofs
+from .asap_rod import ASAPRod
+from .base import _Plant
+
 
 class BandedAssembler:
     """Scatter element Hessians ``(m, k, k)`` over coordinates ``(m, k)`` into the free-coordinate Hessian.
@@ -219,3 +223,101 @@ def newton_minimise(
         if not moved:
             break
     return x, total, converged, escaped
+
+
+class _NewtonPlant(_Plant):
+    """A plant whose equilibrium minimises a sum of element energies by Newton's method.
+
+    Subclasses set up ``self._groups`` (element coordinate arrays) and
+    implement ``_energy_grad(x) -> (E, g, aux)`` and
+    ``_blocks(aux, clamp) -> [element Hessians per group]``; then call
+    :meth:`_setup_newton`.
+    """
+
+    def _setup_newton(
+        self,
+        groups,
+        tol: float,
+        max_iter: int,
+        energy_scale: float,
+        step_scale: float,
+        curvature_scale: float,
+    ) -> None:
+        n = self.n
+        fdof = dofs(self.free)
+        self._fdof = fdof
+        red = np.full(2 * n, -1)
+        red[fdof] = np.arange(fdof.size)
+        cdof = dofs(self.constrained)
+        cons = np.full(2 * n, -1)
+        cons[cdof] = np.arange(cdof.size)
+        self._asm = BandedAssembler(groups, red, fdof.size, banded=not self.closed, cons=cons)
+        self._asap = ASAPRod(self.rest, self.constrained, self.closed)
+        self.tol, self.max_iter = float(tol), int(max_iter)
+        self._escale, self._sscale, self._cscale = float(energy_scale), float(step_scale), float(curvature_scale)
+        self.iterations, self.converged, self.buckled = 0, True, False
+
+    def _hessian(self, aux, clamp: bool) -> np.ndarray:
+        return self._asm.assemble(self._blocks(aux, clamp))
+
+    def _state(self, q=None) -> np.ndarray:
+        return (self._shape if q is None else as_points(q, "shape q", n=self.n)).ravel()
+
+    def energy(self, q=None) -> float:
+        """The plant's energy at ``q`` (default: the current shape)."""
+        return float(self._energy_grad(self._state(q))[0])
+
+    def gradient(self, q=None) -> np.ndarray:
+        """Gradient ``(n, 2)`` of :meth:`energy` (minus the net nodal forces)."""
+        return self._energy_grad(self._state(q))[1].reshape(-1, 2)
+
+    def equilibrium(self, constrained_positions) -> np.ndarray:
+        """Full ``(n, 2)`` equilibrium with the constrained nodes at the given positions.
+
+        Warm-started from the previous shape moved by the linear ASAP response
+        to the new constrained positions; Newton iterations stop when the
+        largest free-coordinate gradient entry is below ``tol``. If the point
+        reached is a saddle (e.g. a straight rod compressed exactly along its
+        axis, in equilibrium but unstable), the solver steps along the
+        direction of negative curvature and continues, so the rod buckles as
+        a real one would. ``iterations``, ``converged`` and ``buckled`` record
+        the last solve.
+        """
+        p = self._positions(constrained_positions)
+        prev = self._shape
+        guess = self._asap._settle(p - prev[self.constrained]) + prev
+        guess[self.constrained] = p
+        x, it, ok, esc = newton_minimise(
+            guess.ravel().copy(),
+            self._fdof,
+            self._energy_grad,
+            self._hessian,
+            self._asm,
+            tol=self.tol,
+            max_iter=self.max_iter,
+            energy_scale=self._escale,
+            step_scale=self._sscale,
+            curvature_scale=self._cscale,
+        )
+        self.iterations, self.converged, self.buckled = it, ok, esc
+        self._shape = x.reshape(-1, 2)
+        return self._shape.copy()
+
+    def equilibrium_jacobian(self) -> np.ndarray:
+        """Derivative of the equilibrium shape with respect to the constrained positions, ``(2n, 2n_c)``.
+
+        By implicit differentiation of ``grad_f E(q) = 0`` at the current
+        (equilibrium) shape: ``dq_f/dq_c = -H_ff^-1 H_fc`` (rows of the
+        constrained nodes are the identity). Columns follow ``constrained``
+        (x then y of each node). This is the plant's own servo Jacobian, the
+        counterpart of eq. (9) for the plant's energy at its current shape.
+        """
+        _, _, aux = self._energy_grad(self._shape.ravel())
+        blocks = self._blocks(aux, False)
+        Hff = self._asm.assemble(blocks)
+        Hfc = self._asm.coupling(blocks)
+        J = np.zeros((2 * self.n, 2 * len(self.constrained)))
+        J[dofs(self.constrained), np.arange(2 * len(self.constrained))] = 1.0
+        if self._fdof.size:
+            J[self._fdof] = -self._asm.solve_any(Hff, Hfc)
+        return J

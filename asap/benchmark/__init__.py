@@ -1,0 +1,97 @@
+"""A side-by-side benchmark of shape-servoing Jacobians on simulated rods.
+
+* :mod:`asap.benchmark.tasks`: the seeded task suites (:func:`generate_tasks`);
+* :mod:`asap.benchmark.run`: one run (:func:`run_one`) and the whole suite (:func:`run_suite`);
+* :mod:`asap.benchmark.results`: the results file (:func:`write_results`, :func:`load_results`)
+  and the tables the book's chapter draws from it.
+"""
+
+from ..control import CONTROLLERS
+from .results import (
+    DETERMINISTIC_FIELDS,
+    RESULT_KEYS,
+    grouped,
+    headline_table,
+    is_blocked,
+    load_results,
+    missing_runs,
+    pick_reruns,
+    results_payload,
+    same_result,
+    select,
+    success_rate,
+    summarise,
+    with_task_fields,
+    write_results,
+)
+from .run import (
+    ALPHA_VALUES,
+    CONDITIONS,
+    K_VALUES,
+    Result,
+    best_value,
+    params_for,
+    replay,
+    run_one,
+    run_suite,
+    sweep_row,
+)
+from .tasks import (
+    IMPERFECTION,
+    MAX_TASK_STRAIN,
+    PLANTS,
+    SETTINGS,
+    STEP_BUDGET,
+    SUCCESS_TOL,
+    Settings,
+    Task,
+    drive,
+    generate_tasks,
+    load_tasks,
+    make_plant,
+    same_task,
+    save_tasks,
+)
+
+__all__ = [
+    "ALPHA_VALUES",
+    "CONDITIONS",
+    "CONTROLLERS",
+    "DETERMINISTIC_FIELDS",
+    "IMPERFECTION",
+    "K_VALUES",
+    "MAX_TASK_STRAIN",
+    "PLANTS",
+    "RESULT_KEYS",
+    "SETTINGS",
+    "STEP_BUDGET",
+    "SUCCESS_TOL",
+    "Result",
+    "Settings",
+    "Task",
+    "best_value",
+    "drive",
+    "generate_tasks",
+    "grouped",
+    "headline_table",
+    "is_blocked",
+    "load_results",
+    "load_tasks",
+    "make_plant",
+    "missing_runs",
+    "params_for",
+    "pick_reruns",
+    "replay",
+    "results_payload",
+    "run_one",
+    "run_suite",
+    "same_result",
+    "same_task",
+    "save_tasks",
+    "select",
+    "success_rate",
+    "summarise",
+    "sweep_row",
+    "with_task_fields",
+    "write_results",
+]

@@ -1,0 +1,499 @@
+"""The control law ``v = -K J^+ e`` of eqs. (11) and (13), written once.
+
+:class:`ShapeController` is the law. Where its Jacobian comes from is a
+*Jacobian source* (:mod:`asap.control.sources`): by default the paper's
+constant offline ASAP Jacobian J_sg of eq. (9). For pose grippers (law (13))
+a source gives the Jacobian with respect to the gripper poses, ``J_sp = J_sg
+J_gp(beta)`` with J_gp of eq. (12); for a feature other than the servoed
+positions (points between nodes, a pose) the law premultiplies the feature's
+Jacobian (:mod:`asap.features`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._checks import as_array, as_nodes, as_points, as_rest, frozen
+from ..features import Feature, Points, Positions, make_feature
+from ..jacobian import gripper_poses_jacobian
+from ..rig import Rig
+
+__all__ = ["JacobianSource", "ShapeController"]
+
+_F64 = np.dtype(float)
+_ND = np.ndarray
+
+
+@runtime_checkable
+class JacobianSource(Protocol):
+    """Where the law's Jacobian comes from.
+
+    ``jacobian(q_s, gripper_state)`` is the Jacobian of the servoed node
+    coordinates (stacked ``[x1, y1, ...]``) with respect to the actuated
+    coordinates: the gripped-node coordinates (law (11)) or the gripper poses
+    ``[x, y, beta]`` (law (13)). A source may also have
+
+    * ``observe(shape, gripper_state)``: called by :func:`asap.simulate` every
+      step with the (noisy, delayed) sensed full shape and the grippers' state;
+    * ``solve(e, gripper_state)``: a faster ``J^+ e`` for the plain position feature.
+
+    ``constant`` says the Jacobian never changes (the law then forms ``-K J^+``
+    once); ``senses_whole_rod`` says the source needs every node measured at
+    run time.
+    """
+
+    rig: Rig
+    servoed: tuple[int, ...]
+    constant: bool
+    senses_whole_rod: bool
+
+    def jacobian(
+        self, q_s: NDArray[np.float64], gripper_state: NDArray[np.float64] | None
+    ) -> NDArray[np.float64]:
+        """The Jacobian at the sensed servoed positions and the grippers' state."""
+
+
+def _gain_matrix(gain: object, size: int, what: str) -> NDArray[np.float64]:
+    if isinstance(gain, (str, bytes)) or gain is None:
+        raise ValueError(f"the gain must be a positive number or a {size}x{size} matrix, got {gain!r}")
+    g = as_array(gain, "the gain") if np.ndim(gain) else None
+    if g is None:
+        try:
+            k = float(gain)  # type: ignore[arg-type]
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"the gain must be a positive finite number, got {gain!r}") from exc
+        if isinstance(gain, (bool, np.bool_, complex, np.complexfloating)) or not np.isfinite(k) or k <= 0:
+            raise ValueError(f"the gain must be a positive finite number, got {gain!r}")
+        return k * np.eye(size)
+    if g.ndim == 1 and g.shape == (size,):
+        g = np.diag(g)
+    if g.shape != (size, size):
+        raise ValueError(
+            f"a gain matrix for {what} must be {size}x{size} (or a length-{size} diagonal), "
+            f"got shape {np.shape(gain)}"
+        )
+    if np.linalg.eigvalsh(0.5 * (g + g.T)).min() <= 0:
+        raise ValueError(
+            "the gain matrix must be positive definite (its symmetric part has an eigenvalue <= 0)"
+        )
+    return g
+
+
+def _pinv_apply(J: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """``J^+ e`` through one thin SVD (same cut-off as ``numpy.linalg.pinv``)."""
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    keep = s > 1e-15 * max(J.shape) * s[0] if s.size else s > 0
+    return Vt[keep].T @ ((U[:, keep].T @ e) / s[keep])
+
+
+class ShapeController:
+    """Proportional shape servoing, ``v = -K J^+ e`` (eqs. (11) and (13)).
+
+    With the default source this is the paper's controller: J_sg of eq. (9)
+    computed once, offline, from the rest shape, and at run time only the
+    servoed positions (and, for law (13), the gripper poses the robot knows)
+    are needed. The grasp is a :class:`asap.Rig`, or given by keywords:
+
+    * ``gripped``: nodes whose positions the robots set; law (11),
+      ``v_g = -k_g J_sg^+ e_s``, returns one ``[v_x, v_y]`` row per gripped node;
+    * ``grippers``: pairs of adjacent nodes ``(i, i+1)``, each held by one
+      gripper that also sets its orientation; law (13),
+      ``v_p = -k_p J_sp^+ e_s`` with ``J_sp = J_sg J_gp`` and J_gp of eq. (12),
+      returns one ``[v_x, v_y, omega]`` row per gripper;
+    * ``anchored`` nodes are fixed: the paper's gripped set with zero velocity.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    servoed : sequence of int
+        The servoed (measured) nodes; rows of the error follow this order.
+    rig : Rig, optional
+        The grasp; alternatively ``gripped`` or ``grippers`` (and ``anchored``, ``closed``).
+    gripped, grippers, anchored, closed
+        The grasp by keywords, as the fields of :class:`asap.Rig`.
+    gain : float or array_like, optional
+        A positive scalar, or a positive-definite matrix (or its diagonal) of the
+        size of the stacked velocity vector (2 per position gripper, 3 per pose
+        gripper). Fixed at construction (a copy is kept, read-only).
+    feature : {"position", "pose"}, optional
+        ``"position"``: the servoed positions, error (10). ``"pose"``: the pose
+        ``[x, y, beta]`` of the point between two adjacent servoed nodes (the
+        paper's experiments 1-3); the target is then ``[x, y, beta]``.
+    weights : array_like, optional
+        ``(p, n_s)`` matrix W (position feature only): servo ``p`` points
+        ``W @ q_s`` (e.g. markers between two nodes, :func:`asap.rod_points`).
+    source : JacobianSource, optional
+        Where the Jacobian comes from (:mod:`asap.control.sources`); default the
+        offline ASAP Jacobian :class:`asap.control.OfflineASAP`.
+
+    Raises
+    ------
+    ValueError
+        For any invalid input, with a sentence naming it.
+
+    Examples
+    --------
+    >>> import numpy as np, asap
+    >>> rest = asap.straight_rod(20, 1.0)
+    >>> ctrl = asap.ShapeController(rest, servoed=[10], gripped=[0, 19])
+    >>> ctrl.velocity(rest[[10]] + [0.0, 0.01], rest[[10]]).round(4)
+    array([[ 0.  , -0.01],
+           [ 0.  , -0.01]])
+    """
+
+    def __init__(
+        self,
+        rest: ArrayLike,
+        servoed: Sequence[int],
+        rig: Rig | None = None,
+        gripped: Sequence[int] | None = None,
+        grippers: Sequence[tuple[int, int]] | None = None,
+        anchored: Sequence[int] = (),
+        gain: float | ArrayLike = 1.0,
+        closed: bool = False,
+        feature: str = "position",
+        weights: ArrayLike | None = None,
+        source: JacobianSource | None = None,
+    ) -> None:
+        rig = _rig_from(rig, gripped, grippers, anchored, closed)
+        c = as_rest(rest, rig.closed)
+        servoed_list = as_nodes(servoed, "servoed", len(c))
+        c = rig.check(c, servoed=servoed_list)
+        self._rest = frozen(c)
+        self._rig = rig
+        self._servoed = tuple(servoed_list)
+        self._feature = make_feature(feature, servoed_list, weights)
+        self._gain = frozen(_gain_matrix(gain, rig.state_size, "the stacked gripper velocities"))
+        self._grip_lengths = frozen(rig.grip_lengths(c))
+        if source is None:
+            from .sources import OfflineASAP
+
+            source = OfflineASAP(c, rig, servoed_list)
+        elif source.rig != rig or tuple(source.servoed) != self._servoed:
+            raise ValueError(
+                "the Jacobian source was built for another grasp or other servoed nodes: "
+                f"source rig {source.rig}, servoed {tuple(source.servoed)}; controller rig {rig}, "
+                f"servoed {self._servoed}"
+            )
+        self._source = source
+        self._kpinv: NDArray[np.float64] | None = None
+        self._step = OfflineStep.build(source, self._feature, self._gain) if isinstance(
+            self._feature, Positions
+        ) else None
+
+    # -- what it is ------------------------------------------------------------------
+    @property
+    def rest(self) -> NDArray[np.float64]:
+        """The rest shape (read-only)."""
+        return self._rest
+
+    @property
+    def rig(self) -> Rig:
+        """The grasp."""
+        return self._rig
+
+    @property
+    def source(self) -> JacobianSource:
+        """Where the Jacobian comes from."""
+        return self._source
+
+    @property
+    def closed(self) -> bool:
+        return self._rig.closed
+
+    @property
+    def law(self) -> int:
+        """11 (position grippers) or 13 (pose grippers)."""
+        return self._rig.law
+
+    @property
+    def servoed(self) -> list[int]:
+        return list(self._servoed)
+
+    @property
+    def gripped(self) -> list[int]:
+        """The nodes the grippers hold (both nodes of each pose gripper)."""
+        return list(self._rig.held)
+
+    @property
+    def grippers(self) -> list[tuple[int, int]] | None:
+        """The pose grippers' node pairs (None for law (11))."""
+        return list(self._rig.grippers) if self._rig.grippers else None
+
+    @property
+    def anchored(self) -> list[int]:
+        return list(self._rig.anchored)
+
+    @property
+    def grip_lengths(self) -> NDArray[np.float64]:
+        """Rest distance between each pose gripper's two nodes (empty for law (11))."""
+        return self._grip_lengths
+
+    @property
+    def gain(self) -> NDArray[np.float64]:
+        """The gain matrix K (read-only; fixed at construction)."""
+        return self._gain
+
+    @property
+    def feature(self) -> str:
+        """``"position"`` or ``"pose"``."""
+        return self._feature.kind
+
+    @property
+    def features(self) -> Feature:
+        """The feature object (error and Jacobian of what is servoed)."""
+        return self._feature
+
+    @property
+    def weights(self) -> NDArray[np.float64] | None:
+        return self._feature.weights if isinstance(self._feature, Points) else None
+
+    @property
+    def J_sg(self) -> NDArray[np.float64]:
+        """J_sg of eq. (9) (servoed-node per gripped-node velocity), for the offline ASAP source."""
+        J = getattr(self._source, "J_sg", None)
+        if J is None:
+            raise AttributeError(f"the {type(self._source).__name__} source has no constant J_sg")
+        return J
+
+    @property
+    def sensed_nodes(self) -> int:
+        """How many nodes the controller must measure at run time."""
+        return len(self._rest) if self._source.senses_whole_rod else len(self._servoed)
+
+    @property
+    def n_features(self) -> int:
+        """Length of the error vector: 2 per servoed node (or point), or 3 for a pose."""
+        return self._feature.size
+
+    # -- what it computes --------------------------------------------------------------
+    def _servoed_positions(self, q_s: object, name: str = "servoed positions q_s") -> NDArray[np.float64]:
+        # fast path for the common, valid input; as_points explains anything else
+        if type(q_s) is _ND and q_s.shape == (len(self._servoed), 2) and q_s.dtype == float:
+            if np.isfinite(q_s).all():
+                return q_s
+        return as_points(q_s, name, n=len(self._servoed))
+
+    def points(self, q_s: ArrayLike) -> NDArray[np.float64]:
+        """The servoed points ``(p, 2)``: ``W @ q_s`` with ``weights``, else ``q_s`` itself."""
+        return self._feature.points(self._servoed_positions(q_s))
+
+    def error(self, q_s: ArrayLike, q_sd: ArrayLike) -> NDArray[np.float64]:
+        """The servoing error: eq. (10) ``e_s = q_s - q_sd`` (flattened; ``W q_s - q_sd`` with
+        ``weights``), or for a pose feature ``[x - x_d, y - y_d, wrap(beta - beta_d)]``
+        (error_beta of Sect. V-B)."""
+        q = self._servoed_positions(q_s)
+        if isinstance(self._feature, Positions):
+            return self._feature.error(q, self._servoed_positions(q_sd, "targets q_sd"))
+        return self._feature.error(q, self._feature.check_target(q_sd))
+
+    def _state(self, gripper_poses: object) -> NDArray[np.float64] | None:
+        if self._rig.law == 11:
+            return None
+        if gripper_poses is None:
+            raise ValueError("law (13) needs gripper_poses, the (n_e, 3) array of [x, y, beta]")
+        ne = self._rig.n_grippers
+        try:
+            poses = as_array(gripper_poses, "gripper_poses")
+        except ValueError as exc:
+            if "NaN" in str(exc):
+                raise ValueError("gripper_poses contains a NaN or infinite value") from exc
+            raise
+        if poses.shape != (ne, 3):
+            raise ValueError(
+                f"gripper_poses must have shape ({ne}, 3) rows [x, y, beta], got {poses.shape}"
+            )
+        return poses
+
+    def gripper_poses_jacobian(self, gripper_poses: ArrayLike) -> NDArray[np.float64]:
+        """The block-diagonal J_gp of eq. (12) at the given gripper poses ``(n_e, 3)``."""
+        if self._rig.law != 13:
+            raise ValueError("gripper poses only apply to pose grippers (law (13))")
+        return gripper_poses_jacobian(self._state(gripper_poses), self._grip_lengths)
+
+    def jacobian(self, gripper_poses: ArrayLike | None = None, q_s: ArrayLike | None = None) -> NDArray[np.float64]:
+        """The Jacobian the law inverts: the source's (J_sg for law (11), J_sp = J_sg J_gp for
+        law (13)), premultiplied by the feature's Jacobian (``W kron I_2``, or the pose
+        feature's at ``q_s``)."""
+        state = self._state(gripper_poses)
+        q = None if q_s is None else self._servoed_positions(q_s)
+        if q is None and not isinstance(self._feature, (Positions, Points)):
+            raise ValueError("a pose feature's Jacobian depends on the servoed positions q_s")
+        J = self._source.jacobian(q, state)
+        F = self._feature.jacobian(q)
+        return J if F is None else F @ J
+
+    def observe(self, shape: ArrayLike, gripper_state: ArrayLike | None = None) -> None:
+        """Pass the sensed full shape to the source, if it uses one (online and adaptive sources)."""
+        observe = getattr(self._source, "observe", None)
+        if observe is not None:
+            observe(shape, gripper_state)
+
+    def velocity(
+        self, q_s: ArrayLike, q_sd: ArrayLike, gripper_poses: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """Commanded gripper velocities from the servoed positions: eq. (11) or (13).
+
+        Parameters
+        ----------
+        q_s : array_like
+            Current servoed positions ``(n_s, 2)`` (rows follow ``servoed``).
+        q_sd : array_like
+            Their targets (or ``[x, y, beta]`` for a pose feature).
+        gripper_poses : array_like, optional
+            ``(n_e, 3)`` gripper poses; needed by law (13).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n_g, 2)`` rows ``[v_x, v_y]`` (law (11)) or ``(n_e, 3)`` rows
+            ``[v_x, v_y, omega]`` (law (13)).
+        """
+        step = self._step
+        if step is not None:
+            v = step(q_s, q_sd, gripper_poses)
+            if v is not None:
+                return v
+        e = self.error(q_s, q_sd)
+        if self._source.constant and isinstance(self._feature, (Positions, Points)):
+            if self._kpinv is None:
+                self._kpinv = -self._gain @ np.linalg.pinv(self.jacobian())  # law (11)'s constant matrix
+            v = self._kpinv @ e
+        elif isinstance(self._feature, Positions) and hasattr(self._source, "solve"):
+            v = -self._gain @ self._source.solve(e, self._state(gripper_poses))
+        else:
+            v = -self._gain @ (np.linalg.pinv(self.jacobian(gripper_poses, q_s)) @ e)
+        return v.reshape(-1, self._rig.gripper_dof)
+
+    def __repr__(self) -> str:
+        return (
+            f"ShapeController({type(self._source).__name__}, law {self.law}, "
+            f"servoed={list(self._servoed)}, {self._rig})"
+        )
+
+
+def _rig_from(rig, gripped, grippers, anchored, closed) -> Rig:
+    if rig is None:
+        if (gripped is None) == (grippers is None):
+            raise ValueError(
+                "give exactly one of gripped= (position-only grippers, law (11)) or "
+                "grippers= (pose grippers holding node pairs, law (13)), or a rig="
+            )
+        if gripped is not None and len(list(gripped)) == 0:
+            raise ValueError("no gripped node given: list at least one")
+        if grippers is not None and len(list(grippers)) == 0:
+            raise ValueError("no gripper given: list at least one node pair (i, i+1)")
+        return Rig(
+            gripped=() if gripped is None else gripped,
+            grippers=() if grippers is None else grippers,
+            anchored=anchored,
+            closed=closed,
+        )
+    if not isinstance(rig, Rig):
+        raise ValueError(f"rig must be an asap.Rig, got {type(rig).__name__}")
+    if gripped is not None or grippers is not None or len(list(anchored)):
+        raise ValueError("give the grasp either as rig= or as gripped=/grippers=/anchored=, not both")
+    if closed and not rig.closed:
+        raise ValueError("closed=True but the rig is open: build the rig with closed=True")
+    return rig
+
+
+@dataclass(frozen=True)
+class OfflineStep:
+    """The per-step arithmetic of the offline law for the plain position feature.
+
+    The per-step cost of the offline method is a few operations on constant
+    matrices; for valid float arrays :meth:`__call__` does only those, and
+    anything else (other array types or shapes, a non-finite entry, a J_sp near
+    rank deficiency) returns None, and the fully checked path runs, with the
+    same result.
+
+    Law (11): ``v = (-K J_sg^+) e_s``, one constant matrix.
+
+    Law (13), one gripper and a scalar gain k: J_sp(beta) = [T | r(beta)]
+    (eq. (12)), whose translation columns ``T = J1 + J2`` are constant and whose
+    rotation column is ``r = (l_g/2)(J1 - J2)(sin beta, -cos beta)^T = sin(beta) a
+    - cos(beta) b``. The least-squares solution of ``J_sp x = e`` splits: with
+    ``a', b'`` the parts of ``a, b`` orthogonal to range(T) and ``r' = sin(beta) a'
+    - cos(beta) b'``, the rotation is ``w = r'.e / r'.r'`` and the translation
+    ``T^+ (e - r w)``. One constant 4 x m matrix ``F = -k [T^+; a'^T; b'^T]`` applied
+    to e, and a few scalars, give ``-k J_sp^+ e`` (exactly, when J_sp has full column
+    rank, which the test ``r'.r' > 1e-12 (a.a + b.b)`` guards; below it the
+    checked path runs).
+    """
+
+    law: int
+    shape: tuple[int, int]
+    F: NDArray[np.float64]
+    pa0: float = 0.0
+    pa1: float = 0.0
+    pb0: float = 0.0
+    pb1: float = 0.0
+    aa: float = 0.0
+    ab2: float = 0.0
+    bb: float = 0.0
+    tol: float = 0.0
+
+    @classmethod
+    def build(cls, source: JacobianSource, feature: Feature, gain: NDArray[np.float64]) -> OfflineStep | None:
+        """The step for the offline ASAP source and the position feature (None if not applicable)."""
+        J_sg = getattr(source, "J_sg", None)
+        if J_sg is None or not isinstance(feature, Positions):
+            return None
+        rig = source.rig
+        shape = (len(source.servoed), 2)
+        if rig.law == 11:
+            K = -gain @ np.linalg.pinv(J_sg)
+            return cls(11, shape, frozen(K.reshape(-1, 2, K.shape[1])))  # K.dot(e): (n_g, 2)
+        if rig.n_grippers != 1 or J_sg.shape[0] < 3 or not np.array_equal(gain, gain[0, 0] * np.eye(3)):
+            return None
+        k = float(gain[0, 0])
+        J1, J2 = J_sg[:, 0:2], J_sg[:, 2:4]
+        T = J1 + J2
+        half = 0.5 * float(source.grip_lengths[0])
+        a, b = half * (J1[:, 0] - J2[:, 0]), half * (J1[:, 1] - J2[:, 1])
+        sv = np.linalg.svd(T, compute_uv=False)
+        if not sv[-1] > 1e-10 * sv[0]:
+            return None
+        Tp = np.linalg.pinv(T)
+        pa, pb = Tp @ a, Tp @ b
+        a1, b1 = a - T @ pa, b - T @ pb  # the parts orthogonal to range(T)
+        # the gain is folded in: F e = -k [T^+ e; a'.e; b'.e], so w below is -k times the rotation
+        F = np.ascontiguousarray(-k * np.vstack([Tp, a1, b1]))
+        return cls(
+            13, shape, frozen(F), float(pa[0]), float(pa[1]), float(pb[0]), float(pb[1]),
+            float(a1 @ a1), 2.0 * float(a1 @ b1), float(b1 @ b1), 1e-12 * float(a @ a + b @ b),
+        )  # fmt: skip
+
+    def __call__(self, q_s: object, q_sd: object, gripper_poses: object) -> NDArray[np.float64] | None:
+        if not (
+            type(q_s) is _ND and type(q_sd) is _ND and q_s.dtype is q_sd.dtype is _F64
+            and q_s.shape == q_sd.shape == self.shape
+        ):  # fmt: skip
+            return None
+        e = (q_s - q_sd).ravel()
+        if self.law == 11:
+            if math.isfinite(sum(e.tolist())):
+                return self.F.dot(e)
+            return None
+        if not (type(gripper_poses) is _ND and gripper_poses.dtype is _F64 and gripper_poses.shape == (1, 3)):
+            return None
+        f0, f1, fa, fb = self.F.dot(e).tolist()
+        ((x, y, beta),) = gripper_poses.tolist()
+        if not math.isfinite(f0 + f1 + fa + fb + x + y + beta):  # F e is finite iff e is
+            return None
+        sn, cs = math.sin(beta), math.cos(beta)
+        den = sn * sn * self.aa - sn * cs * self.ab2 + cs * cs * self.bb  # r'.r'
+        if den <= self.tol:
+            return None
+        w = (sn * fa - cs * fb) / den
+        return np.array(
+            ((f0 - (sn * self.pa0 - cs * self.pb0) * w, f1 - (sn * self.pa1 - cs * self.pb1) * w, w),)
+        )

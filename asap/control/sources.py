@@ -1,0 +1,322 @@
+"""Jacobian sources: where the law ``v = -K J^+ e`` gets its Jacobian.
+
+* :class:`OfflineASAP`: the paper's constant J_sg of eq. (9), from the rest
+  shape only; needs only the servoed points at run time.
+* :class:`DiminishingRigidity`: Berenson's diminishing-rigidity Jacobian
+  (IROS 2013): a servoed point follows a gripper with weight ``exp(-k d)``,
+  ``d`` the rest arc length between them.
+* :class:`Broyden`: a model-free adaptive Jacobian in the style of
+  Navarro-Alarcon et al., updated from observed motions with Broyden's rule
+  ``J <- J + alpha (dx - J dq) dq^T / (dq^T dq)``, started from diminishing
+  rigidity.
+* :class:`OnlineARAP`: the Schur complement of the ARAP Hessian at the sensed
+  full shape, every step (what FEM/ARAP online methods do; it needs the whole
+  shape sensed).
+* :class:`Oracle`: the plant's own Jacobian at its true current state (what a
+  perfect model would give this law; not a method, and not a bound on success).
+
+Every source gives the Jacobian with respect to the actuated coordinates:
+the gripped-node coordinates (law (11)) or the gripper poses (law (13)).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._checks import as_nodes, as_points, as_positive, as_rest, dofs, frozen
+from ..geometry import S
+from ..jacobian import gripper_poses_jacobian, servo_jacobian
+from ..model import ASAPModel
+from ..rig import Rig
+from .law import _pinv_apply
+
+__all__ = ["Broyden", "DiminishingRigidity", "OfflineASAP", "OnlineARAP", "Oracle"]
+
+
+class _Source:
+    """What every source knows: the rest shape, the grasp and the servoed nodes."""
+
+    constant = False
+    senses_whole_rod = False
+
+    def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int]) -> None:
+        if not isinstance(rig, Rig):
+            raise ValueError(f"rig must be an asap.Rig, got {type(rig).__name__}")
+        c = as_rest(rest, rig.closed)
+        sv = as_nodes(servoed, "servoed", len(c))
+        self.rest = frozen(rig.check(c, servoed=sv))
+        self.rig = rig
+        self.servoed = tuple(sv)
+        self.grip_lengths = frozen(rig.grip_lengths(c))
+
+    def _compose(self, J_nodes: NDArray[np.float64], gripper_state) -> NDArray[np.float64]:
+        """``J_nodes`` for law (11); ``J_nodes J_gp(beta)`` (eq. (12)) for law (13)."""
+        if self.rig.law == 11:
+            return J_nodes
+        if gripper_state is None:
+            raise ValueError("law (13) needs gripper_poses, the (n_e, 3) array of [x, y, beta]")
+        return J_nodes @ gripper_poses_jacobian(gripper_state, self.grip_lengths)
+
+
+class OfflineASAP(_Source):
+    """The constant servo Jacobian J_sg of eq. (9), computed once from the rest shape.
+
+    For law (13) it is composed with J_gp of eq. (12) at the current gripper
+    poses: ``J_sp = J_sg J_gp(beta)``.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    rig : Rig
+        The grasp.
+    servoed : sequence of int
+        The servoed nodes.
+    model : ASAPModel, optional
+        A model of the same rest shape to reuse.
+    """
+
+    def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int], model: ASAPModel | None = None) -> None:
+        super().__init__(rest, rig, servoed)
+        self.model = ASAPModel(self.rest, rig.closed) if model is None else model
+        ng2 = 2 * len(rig.held)
+        #: J_sg of eq. (9): servoed-node velocities per gripped-node velocity (anchors excluded).
+        self.J_sg = frozen(servo_jacobian(self.model, list(rig.constrained), list(self.servoed))[:, :ng2])
+        self.constant = rig.law == 11
+        self._parts = None
+
+    def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
+        """J_sg (law (11)) or ``J_sg J_gp(beta)`` (law (13)); independent of ``q_s``."""
+        return self._compose(self.J_sg, gripper_state)
+
+    def solve(self, e: NDArray[np.float64], gripper_state) -> NDArray[np.float64]:
+        """``J^+ e``; for law (13) J_sp is assembled from its constant parts.
+
+        For gripper h with node columns J1, J2 of J_sg, eq. (12) gives the
+        columns ``[J1 + J2, (l_g/2)(J1 - J2) (sin beta, -cos beta)^T]``: only the
+        rotation column depends on the gripper angle.
+        """
+        if self.rig.law == 11:
+            return _pinv_apply(self.J_sg, e)
+        ne = self.rig.n_grippers
+        if self._parts is None:
+            J = self.J_sg.reshape(-1, ne, 2, 2)
+            J1, J2 = J[:, :, 0], J[:, :, 1]
+            self._parts = (J1 + J2, 0.5 * self.grip_lengths[None, :, None] * (J1 - J2))
+        A, B = self._parts  # (2n_s, n_e, 2) each
+        b = gripper_state[:, 2]
+        Jsp = np.empty((A.shape[0], ne, 3))
+        Jsp[:, :, :2] = A
+        Jsp[:, :, 2] = B[:, :, 0] * np.sin(b) - B[:, :, 1] * np.cos(b)
+        return _pinv_apply(Jsp.reshape(A.shape[0], 3 * ne), e)
+
+
+def _arc_length(rest: np.ndarray) -> np.ndarray:
+    seg = np.hypot(*np.diff(rest, axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+class DiminishingRigidity(_Source):
+    """Diminishing-rigidity Jacobian (Berenson, IROS 2013).
+
+    Block (servoed point s, gripper h): ``exp(-k d_sh) I_2`` for the gripper's
+    translation, and for a pose gripper's rotation ``exp(-k d_sh) S (p_s - p_h)``
+    (the point swung rigidly about the gripper), where ``d_sh`` is the
+    rest-shape arc length (m) between the servoed node and the gripper's
+    nearest node and ``p`` are current positions. Needs only the servoed points
+    (and the gripper poses).
+
+    Parameters
+    ----------
+    rest, rig, servoed
+        As :class:`OfflineASAP`.
+    k : float, optional
+        Rigidity decay (1/m), >= 0; k = 0 moves the whole rod rigidly with each gripper.
+    """
+
+    def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int], k: float = 5.0) -> None:
+        super().__init__(rest, rig, servoed)
+        self.k = as_positive(k, "the rigidity decay k", allow_zero=True)
+        s = _arc_length(self.rest)
+        L = s[-1] + (np.hypot(*(self.rest[0] - self.rest[-1])) if rig.closed else 0.0)
+
+        def dist(i, j):
+            d = abs(s[i] - s[j])
+            return min(d, L - d) if rig.closed else d
+
+        holders = rig.grippers if rig.law == 13 else [(g,) for g in rig.gripped]
+        self._w = frozen(
+            np.array([[np.exp(-self.k * min(dist(i, j) for j in h)) for h in holders] for i in self.servoed])
+        )
+        self.constant = rig.law == 11
+
+    def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
+        """The weights (law (11)), or weights and rigid swings about each gripper (law (13))."""
+        ns, ng = self._w.shape
+        if self.rig.law == 11:
+            return np.kron(self._w, np.eye(2))
+        q = self.rest[list(self.servoed)] if q_s is None else q_s
+        poses = np.asarray(gripper_state, dtype=float)
+        J = np.zeros((2 * ns, 3 * ng))
+        for a in range(ns):
+            for h in range(ng):
+                w = self._w[a, h]
+                J[2 * a : 2 * a + 2, 3 * h : 3 * h + 2] = w * np.eye(2)
+                J[2 * a : 2 * a + 2, 3 * h + 2] = w * (S @ (q[a] - poses[h, :2]))
+        return J
+
+
+class Broyden(_Source):
+    """Model-free adaptive Jacobian (Navarro-Alarcon style), Broyden-updated.
+
+    Starts from the diminishing-rigidity Jacobian at the first observation and
+    after every step applies ``J <- J + alpha (dx - J dq) dq^T / (dq^T dq)``,
+    with ``dx`` the observed change of the servoed positions and ``dq`` the
+    change of the actuated coordinates (gripped-node positions, or gripper
+    poses), skipping steps with a negligible ``dq``. Needs only the servoed
+    points and the grippers' state.
+
+    Parameters
+    ----------
+    rest, rig, servoed
+        As :class:`OfflineASAP`.
+    k : float, optional
+        Decay of the starting diminishing-rigidity Jacobian (1/m).
+    alpha : float, optional
+        Update rate, in (0, 2].
+    """
+
+    def __init__(
+        self, rest: ArrayLike, rig: Rig, servoed: Sequence[int], k: float = 5.0, alpha: float = 0.5
+    ) -> None:
+        super().__init__(rest, rig, servoed)
+        self.start = DiminishingRigidity(self.rest, rig, self.servoed, k)
+        alpha = as_positive(alpha, "the Broyden rate alpha")
+        if alpha > 2:
+            raise ValueError(f"the Broyden rate alpha must be in (0, 2], got {alpha!r}")
+        self.alpha = alpha
+        self._J: NDArray[np.float64] | None = None
+        self._prev = None  # (servoed positions, actuated state)
+
+    def observe(self, shape: ArrayLike, gripper_state: ArrayLike) -> None:
+        """Broyden update from the change since the previous observation."""
+        x = as_points(shape, "shape", n=len(self.rest))[list(self.servoed)].ravel()
+        g = np.asarray(gripper_state, dtype=float).ravel()
+        if self._J is None:
+            poses = np.asarray(gripper_state).reshape(-1, 3) if self.rig.law == 13 else None
+            self._J = self.start.jacobian(x.reshape(-1, 2), poses)
+        elif self._prev is not None:
+            dx, dq = x - self._prev[0], g - self._prev[1]
+            nq = float(dq @ dq)
+            if nq > 1e-16:
+                self._J = self._J + self.alpha * np.outer(dx - self._J @ dq, dq) / nq
+        self._prev = (x, g)
+
+    def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
+        """The current estimate (diminishing rigidity until the first observation)."""
+        if self._J is None:
+            return self.start.jacobian(q_s, gripper_state)
+        return self._J
+
+
+class OnlineARAP(_Source):
+    """The ARAP Jacobian at the sensed full shape, recomputed every step.
+
+    ``J = -(H_uu)^-1 H_ug`` restricted to the servoed rows, with H the ARAP
+    Hessian (:func:`asap.arap_hessian`) at the sensed shape: the
+    equilibrium-tracking Jacobian of an ARAP model, as in shape servoing with
+    online ARAP/FEM models; computed with the banded machinery of
+    :class:`asap.ARAPRod` (its :meth:`equilibrium_jacobian` at the sensed shape).
+    Before the first observation it is the ARAP Jacobian at the rest shape.
+    Needs every node sensed.
+    """
+
+    senses_whole_rod = True
+
+    def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int]) -> None:
+        super().__init__(rest, rig, servoed)
+        from ..plants import ARAPRod
+
+        self._model = ARAPRod(self.rest, rig)
+        self._rows = dofs(self.servoed)
+        self._cols = np.arange(2 * len(rig.held))
+        self._Jg = self._model.equilibrium_jacobian()[self._rows][:, self._cols]
+
+    def observe(self, shape: ArrayLike, gripper_state: ArrayLike | None = None) -> None:
+        """Linearise the ARAP rod at the sensed shape."""
+        self._model.shape = as_points(shape, "shape", n=len(self.rest))
+        self._Jg = self._model.equilibrium_jacobian()[self._rows][:, self._cols]
+
+    def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
+        return self._compose(self._Jg, gripper_state)
+
+
+class Oracle(_Source):
+    """The plant's own Jacobian at its true current state: the exact local Jacobian.
+
+    For a plant with an ``equilibrium_jacobian`` (the Newton-solved rods) it is
+    the exact derivative of the plant's equilibrium, by implicit
+    differentiation; for any other plant, central finite differences of its
+    equilibrium (:func:`asap.plants.fd_equilibrium_jacobian`). The oracle
+    reads the plant's true shape, not the (noisy, delayed) sensed one, and
+    composes J_gp at the observed gripper state.
+
+    Parameters
+    ----------
+    plant : Plant
+        The simulated rod the loop runs (it must constrain the rig's nodes).
+    rest, rig, servoed
+        As :class:`OfflineASAP`.
+    eps : float, optional
+        Finite-difference step [m, rad] for plants without an exact Jacobian.
+    """
+
+    senses_whole_rod = True
+
+    def __init__(self, plant, rest: ArrayLike, rig: Rig, servoed: Sequence[int], eps: float = 1e-6) -> None:
+        super().__init__(rest, rig, servoed)
+        if plant is None:
+            raise ValueError("the oracle controller needs the plant")
+        if sorted(plant.constrained) != sorted(rig.constrained):
+            raise ValueError(
+                "the oracle's plant must constrain exactly the controller's gripped and anchored nodes"
+            )
+        self.plant = plant
+        self.eps = as_positive(eps, "eps")
+        self._J: NDArray[np.float64] | None = None
+        order = {node: k for k, node in enumerate(plant.constrained)}
+        self._g_cols = np.array([[2 * order[i], 2 * order[i] + 1] for i in rig.held]).ravel()
+
+    def observe(self, shape: ArrayLike, gripper_state: ArrayLike) -> None:
+        """Read the plant's Jacobian at its current (true) state."""
+        state = np.asarray(gripper_state, dtype=float).reshape(-1, self.rig.gripper_dof)
+        if not hasattr(self.plant, "equilibrium_jacobian"):
+            from ..plants import fd_equilibrium_jacobian
+
+            base = self.plant.shape[list(self.plant.constrained)].copy()
+            order = [list(self.plant.constrained).index(i) for i in self.rig.constrained]
+            anchors = base[order][len(self.rig.held) :]
+
+            def positions(x):
+                placed = self.rig.place(x.reshape(state.shape), anchors, self.grip_lengths)
+                out = base.copy()
+                out[order] = placed
+                return out
+
+            self._J = fd_equilibrium_jacobian(
+                self.plant, self.plant.shape, state.ravel(), positions,
+                lambda q: q[list(self.servoed)].ravel(), h=self.eps,
+            )  # fmt: skip
+            return
+        Jc = self.plant.equilibrium_jacobian()[dofs(self.servoed)][:, self._g_cols]
+        self._J = Jc @ gripper_poses_jacobian(state, self.grip_lengths) if self.rig.law == 13 else Jc
+
+    def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
+        if self._J is None:
+            raise ValueError("the oracle has not observed the plant yet")
+        return self._J
+
+

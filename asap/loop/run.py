@@ -1,0 +1,283 @@
+"""The closed loop: a controller driving a simulated rod (plant), step by step.
+
+:func:`simulate` is the loop itself; sensing (:class:`Sensor`), the robot's
+speed limits (:func:`limit_command`) and the force-limited stretch
+(:func:`limit_strain`) are small helpers it calls once per step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._checks import as_points
+from ..rig import Rig
+from .record import Record
+from .settings import LoopSettings
+
+__all__ = ["LoopDiverged", "Sensor", "limit_command", "limit_strain", "simulate"]
+
+
+class LoopDiverged(RuntimeError):
+    """The closed loop produced a non-finite command or gripper state."""
+
+
+def limit_command(v: NDArray[np.float64], max_speed: float | None, max_rate: float | None) -> NDArray[np.float64]:
+    """Scale a command down, one factor for all grippers, to the robot's speed limits.
+
+    No gripper exceeds ``max_speed`` (linear) or ``max_rate`` (angular, pose
+    grippers); the direction of the commanded motion, that is of ``J^+ e`` in
+    laws (11) and (13), is kept.
+
+    Parameters
+    ----------
+    v : numpy.ndarray
+        ``(n_g, 2)`` or ``(n_e, 3)`` command.
+    max_speed, max_rate : float or None
+        The limits [m/s, rad/s]; None for none.
+
+    Returns
+    -------
+    numpy.ndarray
+        The scaled command.
+    """
+    scale = 1.0
+    if max_speed is not None:
+        sp = float(np.hypot(v[:, 0], v[:, 1]).max(initial=0.0))
+        if sp > max_speed:
+            scale = min(scale, max_speed / sp)
+    if max_rate is not None and v.shape[1] == 3:
+        rate = float(np.abs(v[:, 2]).max(initial=0.0))
+        if rate > max_rate:
+            scale = min(scale, max_rate / rate)
+    return v * scale
+
+
+class Sensor:
+    """What the controller sees: the shape of ``delay`` steps ago plus Gaussian noise.
+
+    Parameters
+    ----------
+    settings : LoopSettings
+        Its ``noise``, ``delay`` and ``seed``.
+    """
+
+    def __init__(self, settings: LoopSettings) -> None:
+        self.noise, self.delay = settings.noise, settings.delay
+        self.rng = np.random.default_rng(settings.seed)
+
+    def shape(self, shapes: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+        """The sensed shape, from the history of true shapes."""
+        seen = shapes[max(0, len(shapes) - 1 - self.delay)]
+        if self.noise > 0:
+            seen = seen + self.rng.normal(0.0, self.noise, size=seen.shape)
+        return seen
+
+    def state(self, states: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+        """The grippers' state as the controller learns it (delayed like the shape)."""
+        return states[max(0, len(states) - 1 - self.delay)]
+
+
+def limit_strain(plant, place, state, v, dt, q_prev, limit, last_length):
+    """The force-limited robot: shorten a gripper motion (by halving) to the largest part that
+    keeps the rod within ``limit`` of length; ``None`` if no part does and the robot must stop.
+
+    Returns ``(q, v)``: the equilibrium reached and the applied command.
+    """
+    q = plant.equilibrium(place(state + dt * v))
+    frac = 1.0
+    while plant.length() > limit and frac > 1e-3:
+        frac *= 0.5
+        plant.shape = q_prev
+        q = plant.equilibrium(place(state + frac * dt * v))
+    if plant.length() > limit and plant.length() > last_length:
+        plant.shape = q_prev
+        return None
+    return q, frac * v
+
+
+def _plant_order(plant, rig: Rig) -> NDArray[np.int_] | None:
+    """Index into the rig's constrained order that gives the plant's (None: the same order)."""
+    pc = list(plant.constrained)
+    rc = list(rig.constrained)
+    if sorted(pc) != sorted(rc):
+        raise ValueError(
+            f"the plant constrains nodes {sorted(pc)} but the controller grips "
+            f"{list(rig.held)} and anchors {list(rig.anchored)}: they must be the same nodes"
+        )
+    if pc == rc:
+        return None
+    where = {node: k for k, node in enumerate(rc)}
+    return np.array([where[node] for node in pc])
+
+
+def simulate(
+    controller,
+    plant,
+    target: ArrayLike,
+    settings: LoopSettings | None = None,
+    *,
+    initial: ArrayLike | None = None,
+    **overrides: Any,
+) -> Record:
+    """Run ``controller`` against ``plant`` until ``||e|| <= tol`` or the step budget.
+
+    Each step: sense the servoed nodes of the plant's current shape (through
+    :class:`Sensor`), let the controller observe the sensed shape if its
+    Jacobian source uses one, compute the gripper velocities (law (11) or
+    (13)), limit them (:func:`limit_command`), move the grippers by ``dt * v``
+    (a pose gripper places its two nodes with :func:`asap.gripped_nodes_from_pose`,
+    :meth:`asap.Rig.place`), and let the plant settle quasi-statically
+    (with ``max_strain``, :func:`limit_strain`). Anchored nodes stay where they
+    start. An unreachable target ends with bounded velocities and the residual
+    in the record; the record's errors are the true ones.
+
+    Parameters
+    ----------
+    controller : ShapeController
+        The controller (its rig names the held and anchored nodes).
+    plant : Plant
+        The simulated rod; ``plant.constrained`` must be exactly the rig's
+        held and anchored nodes (any order).
+    target : array_like
+        The servoed points' targets (or ``[x, y, beta]`` for a pose feature).
+    settings : LoopSettings, optional
+        How the loop runs; default ``LoopSettings()``.
+    initial : array_like, optional
+        Starting shape (default: the plant's current shape, which for a new
+        plant is its rest shape); the plant is first brought to equilibrium there.
+    **overrides
+        Fields of :class:`LoopSettings` to change, e.g. ``dt=0.1``.
+
+    Returns
+    -------
+    Record
+        The run, with the rig, servoed nodes, targets and settings.
+
+    Raises
+    ------
+    ValueError
+        If the controller and the plant do not fit together (sizes, nodes) or
+        the target is malformed.
+    LoopDiverged
+        If a command or the gripper state becomes non-finite (an unstable gain:
+        reduce ``gain * dt`` below 2).
+
+    Examples
+    --------
+    >>> import asap
+    >>> rest = asap.straight_rod(30, 1.0)
+    >>> rig = asap.Rig.both_ends(30)
+    >>> ctrl = asap.ShapeController(rest, [15], rig)
+    >>> rec = asap.simulate(ctrl, asap.ARAPRod(rest, rig), [[0.5, 0.05]], dt=0.1, steps=200)
+    >>> rec.converged
+    True
+    """
+    if settings is None:
+        settings = LoopSettings()
+    elif not isinstance(settings, LoopSettings):
+        raise ValueError(f"settings must be an asap.LoopSettings, got {type(settings).__name__}")
+    if overrides:
+        settings = settings.replace(**overrides)
+    rig: Rig = controller.rig
+    if len(controller.rest) != plant.n:
+        raise ValueError(
+            f"the controller is built for a rod of {len(controller.rest)} nodes but the plant "
+            f"has {plant.n}: build both from the same rest shape"
+        )
+    perm = _plant_order(plant, rig)
+    dt, tol, steps = settings.dt, settings.tol, settings.steps
+    sensor = Sensor(settings)
+
+    if initial is not None:
+        plant.shape = as_points(initial, "initial shape", n=plant.n)
+    q = plant.shape
+    p = np.asarray(q, dtype=float)[plant.constrained].copy()
+    q = plant.equilibrium(p)
+    pose_law = rig.law == 13
+    state = rig.state(q)
+    anchors = q[list(rig.anchored)].copy()
+    lengths = controller.grip_lengths
+    servoed = list(controller.servoed)
+    limit = np.inf if settings.max_strain is None else (1.0 + settings.max_strain) * plant.rest_length()
+    tgt = np.asarray(target, dtype=float)
+
+    def place(st):
+        placed = rig.place(st, anchors, lengths)
+        return placed if perm is None else placed[perm]
+
+    shapes, errors, vels, states, smin, smax, length, pc = [q], [], [], [state.copy()], [], [], [], []
+    ctime: list[float] = []
+    s = plant.scales()
+    smin.append(s.min())
+    smax.append(s.max())
+    length.append(plant.length())
+    converged = blocked = False
+    for _ in range(steps + 1):
+        e = controller.error(q[servoed], tgt)
+        errors.append(e)
+        if np.linalg.norm(e) <= tol:
+            converged = True
+            break
+        if len(vels) == steps:
+            break
+        seen = sensor.shape(shapes)
+        t0 = time.perf_counter()
+        controller.observe(seen, sensor.state(states))
+        v = controller.velocity(seen[servoed], tgt, state if pose_law else None)
+        ctime.append(time.perf_counter() - t0)
+        v = limit_command(v, settings.max_speed, settings.max_rate)
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(state + dt * v))):
+            raise LoopDiverged(
+                f"the loop diverged at step {len(vels)}: the command or the gripper state is no "
+                f"longer finite (|e| = {np.linalg.norm(e):.3g}). A gain k with k * dt >= 2 makes "
+                f"the discrete loop unstable; here dt = {dt:g}: lower the gain or dt, or set "
+                "max_speed to bound the command"
+            )
+        q_prev = q
+        if settings.max_strain is None:
+            q = plant.equilibrium(place(state + dt * v))
+        else:
+            moved = limit_strain(plant, place, state, v, dt, q_prev, limit, length[-1])
+            if moved is None:
+                # no part of the commanded motion keeps the rod within the strain limit:
+                # the force-limited robot stops here
+                q = q_prev
+                ctime.pop()
+                blocked = True
+                break
+            q, v = moved
+        state = state + dt * v
+        pc.append(bool(getattr(plant, "converged", True)))
+        s = plant.scales()
+        shapes.append(q)
+        vels.append(v)
+        states.append(state.copy())
+        smin.append(s.min())
+        smax.append(s.max())
+        length.append(plant.length())
+    K = len(vels)
+    return Record(
+        t=dt * np.arange(K + 1),
+        shapes=np.array(shapes),
+        errors=np.array(errors),
+        velocities=np.array(vels).reshape(K, rig.n_grippers, rig.gripper_dof),
+        grippers=np.array(states),
+        s_min=np.array(smin),
+        s_max=np.array(smax),
+        length=np.array(length),
+        targets=tgt,
+        converged=converged,
+        rig=rig,
+        servoed=tuple(servoed),
+        settings=settings,
+        feature=controller.feature,
+        weights=controller.weights,
+        plant_converged=np.array(pc, dtype=bool),
+        compute_time=np.array(ctime),
+        blocked=blocked,
+    )

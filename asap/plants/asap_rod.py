@@ -1,0 +1,75 @@
+"""The linear plant of the paper's own model: the rod that minimises the ASAP energy (1)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..jacobian import servo_jacobian
+from ..model import ASAPModel
+from ..rig import Rig
+from .base import _Plant
+
+__all__ = ["ASAPRod"]
+
+
+class ASAPRod(_Plant):
+    """The linear plant of the paper's model: the shape minimising the ASAP energy (1).
+
+    With the constrained nodes held at ``q_g``, the free nodes settle at
+    ``q_u = -A_uu^-1 A_ug q_g`` (the equilibrium behind eq. (9)); the map is
+    linear, so it is computed once with :func:`asap.servo_jacobian` taking every
+    unconstrained node as "servoed". Under this plant law (11) is exact.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    constrained : sequence of int or Rig
+        The held and anchored nodes (or a rig: its ``constrained`` nodes).
+    closed : bool, optional
+        A closed ring.
+    """
+
+    def __init__(self, rest: ArrayLike, constrained: Sequence[int] | Rig, closed: bool = False) -> None:
+        super().__init__(rest, constrained, closed)
+        model = ASAPModel(self.rest, self.closed)
+        self._map = servo_jacobian(model, self.constrained, list(self.free)) if self.free.size else None
+        self.converged = True
+
+    def equilibrium(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:
+        """Full ``(n, 2)`` ASAP equilibrium with the constrained nodes at the given positions.
+
+        Parameters
+        ----------
+        constrained_positions : array_like
+            ``(len(constrained), 2)`` positions of the constrained nodes.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, 2)`` shape (also stored as :attr:`shape`).
+        """
+        p = self._positions(constrained_positions)
+        return self._settle(p)
+
+    def _settle(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        q = np.empty_like(self.rest)
+        q[self.constrained] = p
+        if self._map is not None:
+            q[self.free] = (self._map @ p.ravel()).reshape(-1, 2)
+        self._shape = q
+        return q.copy()
+
+    def equilibrium_jacobian(self) -> NDArray[np.float64]:
+        """The constant derivative of the equilibrium w.r.t. the constrained positions, ``(2n, 2n_c)``."""
+        from .._checks import dofs
+
+        nc = len(self.constrained)
+        J = np.zeros((2 * self.n, 2 * nc))
+        J[dofs(self.constrained), np.arange(2 * nc)] = 1.0
+        if self._map is not None:
+            J[dofs(self.free)] = self._map
+        return J

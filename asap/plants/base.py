@@ -1,0 +1,172 @@
+"""What every simulated rod (plant) offers, and the finite-difference Jacobian of any of them.
+
+A plant is a rod in quasi-static equilibrium (Sect. II: "the object's shape
+always remains stable"): given where its constrained nodes are held, it
+settles. The loop (:func:`asap.simulate`), the oracle and the benchmark use
+plants only through :class:`Plant`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._checks import as_nodes, as_points, as_rest, frozen
+from ..geometry import rod_length
+from ..model import check_pinned, triad_scales
+from ..rig import Rig
+
+__all__ = ["Plant", "PlantError", "fd_equilibrium_jacobian"]
+
+
+class PlantError(RuntimeError):
+    """A plant could not find the equilibrium it was asked for (no finite, converged shape)."""
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A simulated quasi-static rod.
+
+    ``constrained`` lists the nodes whose positions are imposed (gripped and
+    anchored), in the order :meth:`equilibrium` takes their positions.
+    Newton-solved plants also offer ``equilibrium_jacobian()``, the exact
+    derivative of the equilibrium with respect to the constrained positions.
+    """
+
+    rest: NDArray[np.float64]
+    closed: bool
+    constrained: list[int]
+    shape: NDArray[np.float64]
+
+    @property
+    def n(self) -> int:
+        """Number of nodes."""
+
+    def equilibrium(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:
+        """The ``(n, 2)`` equilibrium with the constrained nodes held at the given positions."""
+
+    def reset(self) -> None:
+        """Return to the rest shape."""
+
+    def scales(self) -> NDArray[np.float64]:
+        """Triad scales s_k (eq. (14)) of the current shape."""
+
+    def length(self) -> float:
+        """Length of the current shape."""
+
+    def rest_length(self) -> float:
+        """Length of the rest shape."""
+
+
+class _Plant:
+    """The shared state of the package's plants: rest shape, constrained nodes, current shape."""
+
+    def __init__(self, rest: ArrayLike, constrained: Sequence[int] | Rig, closed: bool = False) -> None:
+        if isinstance(constrained, Rig):
+            if closed and not constrained.closed:
+                raise ValueError("closed=True but the rig is open: build the rig with closed=True")
+            closed = constrained.closed
+            c = constrained.check(rest)
+            constrained = list(constrained.constrained)
+        else:
+            c = as_rest(rest, closed)
+        self.rest = frozen(c)
+        self.closed = bool(closed)
+        n = len(self.rest)
+        self.constrained = as_nodes(constrained, "constrained", n)
+        check_pinned(self.rest, self.constrained, closed=self.closed)
+        mask = np.ones(n, dtype=bool)
+        mask[self.constrained] = False
+        self.free = np.flatnonzero(mask)
+        self._shape = self.rest.copy()
+
+    @property
+    def shape(self) -> NDArray[np.float64]:
+        """The current shape ``(n, 2)`` (the warm start of the next solve)."""
+        return self._shape
+
+    @shape.setter
+    def shape(self, q: ArrayLike) -> None:
+        self._shape = as_points(q, "shape", n=len(self.rest))
+
+    @property
+    def n(self) -> int:
+        return len(self.rest)
+
+    def _positions(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:
+        return as_points(constrained_positions, "constrained_positions", n=len(self.constrained))
+
+    def scales(self) -> NDArray[np.float64]:
+        """Triad scales s_k (eq. (14)) of the current shape."""
+        return triad_scales(self._shape, self.rest, self.closed)
+
+    def length(self) -> float:
+        """Length of the current shape's polyline."""
+        return rod_length(self._shape, self.closed)
+
+    def rest_length(self) -> float:
+        """Length of the rest shape's polyline."""
+        return rod_length(self.rest, self.closed)
+
+    def reset(self) -> None:
+        """Return to the rest shape (the next solve warm-starts from it)."""
+        self._shape = self.rest.copy()
+
+
+def fd_equilibrium_jacobian(
+    plant: Plant,
+    shape: ArrayLike,
+    x: ArrayLike,
+    positions: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    measure: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    h: float = 1e-6,
+    difference: Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]] | None = None,
+) -> NDArray[np.float64]:
+    """Central finite differences of a plant's equilibrium: the plant's own Jacobian (compare eq. (9)).
+
+    Each coordinate of ``x`` (gripper state, constrained positions, ...) is
+    moved by ``+-h``; the plant is re-solved from ``shape`` (so it stays on
+    that branch) with its constrained nodes at ``positions(x)``, and
+    ``measure(q)`` of the equilibrium is differenced. The plant's shape is
+    restored afterwards.
+
+    Parameters
+    ----------
+    plant : Plant
+        The simulated rod.
+    shape : array_like
+        ``(n, 2)`` equilibrium to linearise at (each solve starts there).
+    x : array_like
+        The coordinates to perturb.
+    positions : callable
+        ``positions(x) -> (len(plant.constrained), 2)`` constrained positions.
+    measure : callable
+        ``measure(q) -> vector`` of what is differentiated (servoed coordinates, features).
+    h : float, optional
+        Step.
+    difference : callable, optional
+        ``difference(a, b)`` replacing ``a - b`` (e.g. to wrap angles).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(len(measure(q)), len(x))`` Jacobian.
+    """
+    q0 = np.array(shape, dtype=float)
+    x0 = np.asarray(x, dtype=float).ravel()
+    saved = plant.shape.copy()
+    cols = []
+    for j in range(x0.size):
+        out = []
+        for sign in (1.0, -1.0):
+            xj = x0.copy()
+            xj[j] += sign * h
+            plant.shape = q0.copy()
+            out.append(np.asarray(measure(plant.equilibrium(positions(xj))), dtype=float))
+        d = out[0] - out[1] if difference is None else difference(out[0], out[1])
+        cols.append(d / (2.0 * h))
+    plant.shape = saved
+    return np.column_stack(cols)
