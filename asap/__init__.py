@@ -71,11 +71,11 @@ from .plants import ARAPRod, ASAPRod, ElasticRod, Plant, PlantError, fd_equilibr
 from .rig import Rig
 
 __all__ = [
+    "CONTROLLERS",
     "ARAPRod",
     "ASAPModel",
     "ASAPRod",
     "Broyden",
-    "CONTROLLERS",
     "DiminishingRigidity",
     "ElasticRod",
     "Feature",

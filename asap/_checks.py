@@ -44,7 +44,9 @@ def as_array(x: object, name: str) -> NDArray[np.float64]:
     return a
 
 
-def as_points(x: object, name: str, n: int | None = None, min_nodes: int = 1) -> NDArray[np.float64]:
+def as_points(
+    x: object, name: str, n: int | None = None, min_nodes: int = 1
+) -> NDArray[np.float64]:
     """Return ``x`` as a finite float ``(k, 2)`` array (a copy) or raise ValueError.
 
     A flat array of even length ``2k`` (the paper's stacking

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_points, as_positive, as_finite_number
+from ._checks import as_finite_number, as_points, as_positive
 
 __all__ = [
     "S",
@@ -117,9 +117,7 @@ def arc_rod(n: int, length: float, turning: float) -> NDArray[np.float64]:
     return np.c_[r * np.sin(t), r * (1.0 - np.cos(t))]
 
 
-def imperfect_rest(
-    rest: ArrayLike, amplitude: float = 1e-6, seed: int = 0
-) -> NDArray[np.float64]:
+def imperfect_rest(rest: ArrayLike, amplitude: float = 1e-6, seed: int = 0) -> NDArray[np.float64]:
     """``rest`` with every interior node moved sideways by a small seeded random amount.
 
     Each interior node moves along the polyline's normal by ``amplitude``
@@ -310,8 +308,7 @@ def _fractional(at: ArrayLike, n: int) -> tuple[NDArray[np.int_], NDArray[np.flo
     a = np.atleast_1d(np.asarray(at, dtype=float))
     if a.ndim != 1 or a.size == 0:
         raise ValueError(
-            "give the points' positions as a non-empty list of fractional node indices, "
-            f"got {at!r}"
+            f"give the points' positions as a non-empty list of fractional node indices, got {at!r}"
         )
     if not np.all(np.isfinite(a)):
         raise ValueError("a point position (fractional node index) is NaN or infinite")

@@ -48,7 +48,9 @@ def _square_sparse(A) -> sp.csc_matrix:
             raise ValueError(f"A must be a square matrix, got an array of shape {M.shape}")
         M = sp.csc_matrix(M)
     if M.shape[0] != M.shape[1] or M.shape[0] % 2:
-        raise ValueError(f"A must be square of size 2n x 2n (two coordinates per node), got {M.shape}")
+        raise ValueError(
+            f"A must be square of size 2n x 2n (two coordinates per node), got {M.shape}"
+        )
     if not np.all(np.isfinite(M.data)):
         raise ValueError("A contains a NaN or infinite entry")
     asym = abs(M - M.T).max() if M.nnz else 0.0
@@ -151,7 +153,9 @@ def servo_jacobian(
     return J
 
 
-def schur_servo_jacobian(A: ArrayLike, gripped: Sequence[int], servoed: Sequence[int]) -> NDArray[np.float64]:
+def schur_servo_jacobian(
+    A: ArrayLike, gripped: Sequence[int], servoed: Sequence[int]
+) -> NDArray[np.float64]:
     """Eq. (9) formed literally from a plain matrix A: the Schur complement of A_ff.
 
     For any symmetric matrix playing the role of A (dense or sparse), with a
@@ -362,7 +366,9 @@ def _from_factor(D: sp.coo_matrix, g, s, n: int) -> np.ndarray:
         if lower + upper <= 64:
             ab = np.zeros((lower + upper + 1, size))
             ab[upper + I - J, J] = V
-            X = la.solve_banded((lower, upper), ab, rhs, overwrite_ab=True, overwrite_b=True, check_finite=False)
+            X = la.solve_banded(
+                (lower, upper), ab, rhs, overwrite_ab=True, overwrite_b=True, check_finite=False
+            )
         else:  # a ring: the closing triads couple both ends
             K = sp.csc_matrix((V, (I, J)), shape=(size, size))
             X = spla.splu(K).solve(rhs)

@@ -52,7 +52,9 @@ def _similarity_terms(q: np.ndarray, c: np.ndarray, tri: np.ndarray):
     cb = _centered(c, tri)
     cc = np.einsum("mij,mij->m", cb, cb)
     dot = np.einsum("mij,mij->m", cb, qb)
-    cross = np.einsum("mi,mi->m", cb[..., 0], qb[..., 1]) - np.einsum("mi,mi->m", cb[..., 1], qb[..., 0])
+    cross = np.einsum("mi,mi->m", cb[..., 0], qb[..., 1]) - np.einsum(
+        "mi,mi->m", cb[..., 1], qb[..., 0]
+    )
     return qb, cb, cc, dot / cc, cross / cc
 
 
@@ -121,7 +123,10 @@ def _factor(n: int, tri, dot, cross) -> sp.csr_matrix:
     Dk = B / np.sqrt(np.where(ok, g, 1.0))[:, None, None]
     if not ok.all():
         full = np.concatenate(
-            [np.concatenate([-_node_block(dot[~ok], cross[~ok], a, b) for b in range(3)], axis=2) for a in range(3)],
+            [
+                np.concatenate([-_node_block(dot[~ok], cross[~ok], a, b) for b in range(3)], axis=2)
+                for a in range(3)
+            ],
             axis=1,
         )
         _, V = np.linalg.eigh(full)
@@ -130,8 +135,6 @@ def _factor(n: int, tri, dot, cross) -> sp.csr_matrix:
     indices = np.repeat(d, 2, axis=0).ravel()
     indptr = np.arange(0, 12 * m + 1, 6)
     return sp.csr_matrix((Dk.ravel(), indices, indptr), shape=(2 * m, 2 * n))
-
-
 
 
 class ASAPModel:
@@ -293,8 +296,6 @@ def _residuals(q: ArrayLike, rest: ArrayLike, closed: bool, rigid: bool):
     return qb - np.einsum("mij,mkj->mki", M, cb), tri, len(c)
 
 
-
-
 def asap_energy(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> float:
     """ASAP energy E_a of eq. (1), evaluated triad by triad.
 
@@ -426,8 +427,6 @@ def triad_scales(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDArray
     tri = triads(len(c), closed)
     _, _, _, a, b = _similarity_terms(x, c, tri)
     return np.hypot(a, b)
-
-
 
 
 def arap_hessian(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> sp.csr_matrix:

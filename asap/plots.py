@@ -24,7 +24,6 @@ with ``[a for a in ax.get_children() if a.get_gid() == "targets"]``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -138,7 +137,9 @@ def plot_shape(
     """
     q = as_points(shape, "shape")
     pts = None if servoed is None or not len(servoed) else _servoed_points(q, servoed)
-    return _draw(ax, q, pts, targets, target_angles, gripped, anchored, color, label, alpha, show_nodes)
+    return _draw(
+        ax, q, pts, targets, target_angles, gripped, anchored, color, label, alpha, show_nodes
+    )
 
 
 def plot_state(ax: Axes, record: Record, i: int = -1, **style) -> Axes:
@@ -157,7 +158,14 @@ def plot_state(ax: Axes, record: Record, i: int = -1, **style) -> Axes:
         return _draw(ax, q, None, None, None, None, None, **_style(style))
     rig = record.rig
     return _draw(
-        ax, q, record.points(i), _stage_targets(record)[k], None, rig.held, rig.anchored, **_style(style)
+        ax,
+        q,
+        record.points(i),
+        _stage_targets(record)[k],
+        None,
+        rig.held,
+        rig.anchored,
+        **_style(style),
     )
 
 
@@ -170,7 +178,9 @@ def _style(style: dict) -> dict:
     return out
 
 
-def _draw(ax, q, points, targets, target_angles, gripped, anchored, color, label, alpha, show_nodes) -> Axes:
+def _draw(
+    ax, q, points, targets, target_angles, gripped, anchored, color, label, alpha, show_nodes
+) -> Axes:
     line = ax.plot(q[:, 0], q[:, 1], "-", color=color, lw=2, label=label, alpha=alpha, zorder=2)[0]
     line.set_gid("rod")
     if show_nodes:
@@ -275,7 +285,9 @@ def plot_snapshots(
     idx = [i % K for i in idx]
     if axes is None:
         nrows = -(-len(idx) // ncols)
-        fig, ax_grid = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 3.0 * nrows + 0.6), squeeze=False)
+        fig, ax_grid = plt.subplots(
+            nrows, ncols, figsize=(3.6 * ncols, 3.0 * nrows + 0.6), squeeze=False
+        )
         ax_list = list(ax_grid.ravel())
     else:
         ax_list = list(np.ravel(axes))
@@ -311,7 +323,9 @@ def _stage_switches(ax: Axes, record: Record) -> None:
         ax.axvline(record.t[i], color="0.5", ls=":", lw=1).set_gid("stage_switch")
 
 
-def plot_error(ax: Axes, record: Record, *, per_point: bool = False, labels=None, log: bool = False) -> Axes:
+def plot_error(
+    ax: Axes, record: Record, *, per_point: bool = False, labels=None, log: bool = False
+) -> Axes:
     """Servoing error over time: ``||e_s||`` (Fig. 3, Sect. V-A) or eq. (17) per point (Figs 5-10).
 
     ``per_point=False`` draws ``||e_s||`` (one line). ``per_point=True``
@@ -336,7 +350,9 @@ def plot_error(ax: Axes, record: Record, *, per_point: bool = False, labels=None
         pose = record.errors.shape[1] == 3
         n_pos = 1 if pose else pe.shape[1]
         if labels is None:
-            labels = [f"error$_{{{j + 1}}}$" for j in range(n_pos)] + ([r"|error$_\beta$|"] if pose else [])
+            labels = [f"error$_{{{j + 1}}}$" for j in range(n_pos)] + (
+                [r"|error$_\beta$|"] if pose else []
+            )
         labels = list(labels)
         if len(labels) != pe.shape[1]:
             raise ValueError(f"labels must name {pe.shape[1]} error curves, got {len(labels)}")
@@ -383,7 +399,9 @@ def plot_velocities(axes, record: Record, *, labels: Sequence[str] | None = None
     single = isinstance(axes, Axes)
     ax_list = [axes] * n_c if single else list(np.ravel(axes))
     if len(ax_list) < n_c:
-        raise ValueError(f"the record has {n_c} velocity components per gripper; give {n_c} axes (or one)")
+        raise ValueError(
+            f"the record has {n_c} velocity components per gripper; give {n_c} axes (or one)"
+        )
     t = _velocity_times(record)
     symbols = ["v_{{x,{}}}", "v_{{y,{}}}", r"\omega_{{{}}}"]
     ylabels = [r"$v_x$ [m/s]", r"$v_y$ [m/s]", r"$\omega$ [rad/s]"]
@@ -391,8 +409,15 @@ def plot_velocities(axes, record: Record, *, labels: Sequence[str] | None = None
     for c in range(n_c):
         ax = ax_list[c]
         for g in range(n_g):
-            ax.step(t, v[:, g, c], where="post", color=f"C{g}", ls=styles[c] if single else "-", lw=1.5,
-                    label="$" + symbols[c].format(labels[g]) + "$")
+            ax.step(
+                t,
+                v[:, g, c],
+                where="post",
+                color=f"C{g}",
+                ls=styles[c] if single else "-",
+                lw=1.5,
+                label="$" + symbols[c].format(labels[g]) + "$",
+            )
         ax.set_xlabel("t [s]")
         ax.set_ylabel("gripper velocity" if single else ylabels[c])
         ax.grid(True, alpha=0.3)

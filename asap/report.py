@@ -25,7 +25,9 @@ def _checked(rows: Sequence[Sequence], header: Sequence[str], align: str | None)
     return [[str(c) for c in r] for r in rows], header, align
 
 
-def markdown_table(rows: Sequence[Sequence], header: Sequence[str], align: str | None = None) -> str:
+def markdown_table(
+    rows: Sequence[Sequence], header: Sequence[str], align: str | None = None
+) -> str:
     """A Markdown (GFM/MyST) table of already formatted cells.
 
     Parameters
@@ -72,7 +74,11 @@ class Table:
     """
 
     def __init__(
-        self, rows: Sequence[Sequence], header: Sequence[str], align: str | None = None, caption: str | None = None
+        self,
+        rows: Sequence[Sequence],
+        header: Sequence[str],
+        align: str | None = None,
+        caption: str | None = None,
     ) -> None:
         self.rows, self.header, self.align = _checked(rows, header, align)
         self.caption = caption
@@ -90,7 +96,11 @@ class Table:
         out = ['<table class="asap-table">']
         if self.caption:
             out.append(f"<caption>{html.escape(self.caption)}</caption>")
-        out.append("<thead><tr>" + "".join(cell("th", h, a) for h, a in zip(self.header, self.align)) + "</tr></thead>")
+        out.append(
+            "<thead><tr>"
+            + "".join(cell("th", h, a) for h, a in zip(self.header, self.align))
+            + "</tr></thead>"
+        )
         out.append("<tbody>")
         for r in self.rows:
             out.append("<tr>" + "".join(cell("td", c, a) for c, a in zip(r, self.align)) + "</tr>")

@@ -35,7 +35,9 @@ def _pair_tuple(grippers: object) -> tuple[tuple[int, int], ...]:
     try:
         pairs = [tuple(p) for p in grippers]  # type: ignore[union-attr]
     except TypeError as exc:
-        raise ValueError(f"grippers must be a list of node pairs (i, i+1), got {grippers!r}") from exc
+        raise ValueError(
+            f"grippers must be a list of node pairs (i, i+1), got {grippers!r}"
+        ) from exc
     out: list[tuple[int, int]] = []
     for p in pairs:
         if len(p) != 2:
@@ -268,7 +270,9 @@ class Rig:
                 f"the gripper state must have shape ({self.n_grippers}, {self.gripper_dof}), "
                 f"got {np.shape(state)}"
             )
-        lengths = self.grip_lengths(q) if grip_lengths is None else as_array(grip_lengths, "grip_lengths")
+        lengths = (
+            self.grip_lengths(q) if grip_lengths is None else as_array(grip_lengths, "grip_lengths")
+        )
         return self.place(st, q[list(self.anchored)], lengths)
 
     def place(

@@ -132,7 +132,9 @@ def measure(n: int, law: int):
 
         assert np.allclose(floor_step(), v_a)
     assert np.allclose(general.velocity(q_s, q_sd, poses), v_a, rtol=1e-9, atol=1e-12)
-    assert np.allclose(-(asap_ctrl.gain @ np.linalg.pinv(asap_ctrl.jacobian(poses)) @ e), v_a.ravel())
+    assert np.allclose(
+        -(asap_ctrl.gain @ np.linalg.pinv(asap_ctrl.jacobian(poses)) @ e), v_a.ravel()
+    )
 
     t_a, n_a = best_us(asap_step)
     t_g, _ = best_us(general_step)
@@ -146,15 +148,21 @@ def main() -> int:
     print(f"numpy {np.__version__}, python {sys.version.split()[0]}, {os.cpu_count()} cores")
     print(f"uptime: {load}")
     print(f"per-step controller cost, best of {REPEATS} repeats; 2 servoed points")
-    print("ASAP = ShapeController.velocity; general = the same with its lean path off (checks + SVD);")
+    print(
+        "ASAP = ShapeController.velocity; general = the same with its lean path off (checks + SVD);"
+    )
     print("floor = the lean path's arithmetic alone, no input checks")
-    print(f"{'n':>5} {'law':>4} {'ASAP [us]':>10} {'(calls)':>8} {'general [us]':>13} {'floor [us]':>11} "
-          f"{'online ARAP [us]':>17} {'(calls)':>8} {'online/ASAP':>12} {'online/floor':>13}")
+    print(
+        f"{'n':>5} {'law':>4} {'ASAP [us]':>10} {'(calls)':>8} {'general [us]':>13} {'floor [us]':>11} "
+        f"{'online ARAP [us]':>17} {'(calls)':>8} {'online/ASAP':>12} {'online/floor':>13}"
+    )
     for n in (50, 200, 1000):
         for law in (11, 13):
             t_a, n_a, t_g, t_f, t_o, n_o = measure(n, law)
-            print(f"{n:>5} {law:>4} {t_a:>10.1f} {n_a:>8} {t_g:>13.1f} {t_f:>11.1f} {t_o:>17.1f} {n_o:>8} "
-                  f"{t_o / t_a:>12.0f} {t_o / t_f:>13.0f}")
+            print(
+                f"{n:>5} {law:>4} {t_a:>10.1f} {n_a:>8} {t_g:>13.1f} {t_f:>11.1f} {t_o:>17.1f} {n_o:>8} "
+                f"{t_o / t_a:>12.0f} {t_o / t_f:>13.0f}"
+            )
     print(f"uptime: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
     return 0
 

@@ -53,7 +53,9 @@ def gripper_path(c: np.ndarray) -> np.ndarray:
     vl = np.stack([approach + 0.03 * np.sin(0.7 * t), 0.08 * np.cos(0.5 * t)], axis=1)
     vr = np.stack([-approach - 0.03 * np.sin(0.9 * t), 0.08 * np.sin(0.6 * t + 0.3)], axis=1)
     v = np.stack([vl, vr], axis=1)  # (STEPS, 2, 2), speeds up to ~0.1 m/s
-    return c[[0, len(c) - 1]][None] + np.concatenate([np.zeros((1, 2, 2)), DT * np.cumsum(v, axis=0)])
+    return c[[0, len(c) - 1]][None] + np.concatenate(
+        [np.zeros((1, 2, 2)), DT * np.cumsum(v, axis=0)]
+    )
 
 
 class LocalGlobal:
@@ -64,7 +66,9 @@ class LocalGlobal:
         n = len(self.c)
         tri = asap.triads(n)
         self.tri = tri
-        cb = self.c[tri] - self.c[tri].mean(axis=1, keepdims=True)  # (m, 3, 2) rest triads about their centroid
+        cb = self.c[tri] - self.c[tri].mean(
+            axis=1, keepdims=True
+        )  # (m, 3, 2) rest triads about their centroid
         self.cx, self.cy = cb[..., 0], cb[..., 1]
         self.constrained = np.asarray(constrained)
         mask = np.ones(n, dtype=bool)
@@ -161,7 +165,9 @@ def run_local_global(c, path, prev, tol, steps):
 def main() -> int:
     cores = os.cpu_count()
     load = os.getloadavg()
-    print(f"numpy {np.__version__}, scipy {scipy.__version__}, python {sys.version.split()[0]}; {cores} cores")
+    print(
+        f"numpy {np.__version__}, scipy {scipy.__version__}, python {sys.version.split()[0]}; {cores} cores"
+    )
     print(f"load average (1, 5, 15 min) at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     c = asap.straight_rod(N, LENGTH)
     path = gripper_path(c)
@@ -193,19 +199,30 @@ def main() -> int:
     # two mirror-image buckles (equal energy). Compare each solution with Newton's or its mirror.
     same = np.abs(q_newton[sub] - q_lg).max(axis=(1, 2))
     mirror = np.array(
-        [np.abs(mirrored(q_newton[k], path[k + 1, 0], path[k + 1, 1]) - q).max() for k, q in zip(sub, q_lg)]
+        [
+            np.abs(mirrored(q_newton[k], path[k + 1, 0], path[k + 1, 1]) - q).max()
+            for k, q in zip(sub, q_lg)
+        ]
     )
     flipped = mirror < same
     diff = np.minimum(same, mirror).max()
-    dE = max(abs(asap.arap_energy(q_newton[k], c) - asap.arap_energy(q, c)) for k, q in zip(sub, q_lg))
+    dE = max(
+        abs(asap.arap_energy(q_newton[k], c) - asap.arap_energy(q, c)) for k, q in zip(sub, q_lg)
+    )
     lengths = np.array([asap.rod_length(q) for q in q_newton])
     print(f"tolerance: max |free-coordinate gradient| <= ARAPRod.tol = {tol:.3e}")
-    print(f"rod length during the run: {lengths.min():.4f}..{lengths.max():.4f} m (rest {LENGTH} m)")
-    print(f"Newton: all {STEPS} steps, best of {REPEATS} runs per step; local-global: "
-          f"{sub.size} steps (every {LG_EVERY}th), one run, from the same previous shapes")
+    print(
+        f"rod length during the run: {lengths.min():.4f}..{lengths.max():.4f} m (rest {LENGTH} m)"
+    )
+    print(
+        f"Newton: all {STEPS} steps, best of {REPEATS} runs per step; local-global: "
+        f"{sub.size} steps (every {LG_EVERY}th), one run, from the same previous shapes"
+    )
     print()
-    print(f"{'solver':<28} {'median [ms]':>12} {'mean [ms]':>10} {'max [ms]':>9} "
-          f"{'iter median':>12} {'iter mean':>10} {'iter max':>9}")
+    print(
+        f"{'solver':<28} {'median [ms]':>12} {'mean [ms]':>10} {'max [ms]':>9} "
+        f"{'iter median':>12} {'iter mean':>10} {'iter max':>9}"
+    )
     rows = (
         ("Newton (ARAPRod), all", t_newton, n_it),
         ("Newton (ARAPRod), subset", t_newton[sub], n_it[sub]),
@@ -218,13 +235,19 @@ def main() -> int:
         )
     print(f"local-global prefactorisation (once): {1e3 * factor_time:.3f} ms")
     tn = t_newton[sub]
-    print(f"ratio local-global / Newton on the same steps: median time {np.median(t_lg) / np.median(tn):.0f}x, "
-          f"mean time {t_lg.mean() / tn.mean():.0f}x, mean iterations {lg_it.mean() / n_it[sub].mean():.0f}x")
-    print(f"max |q_Newton - q_local-global| over those steps and all nodes: {diff:.2e} m "
-          f"(largest energy difference {dE:.1e} m^2)")
+    print(
+        f"ratio local-global / Newton on the same steps: median time {np.median(t_lg) / np.median(tn):.0f}x, "
+        f"mean time {t_lg.mean() / tn.mean():.0f}x, mean iterations {lg_it.mean() / n_it[sub].mean():.0f}x"
+    )
+    print(
+        f"max |q_Newton - q_local-global| over those steps and all nodes: {diff:.2e} m "
+        f"(largest energy difference {dE:.1e} m^2)"
+    )
     if flipped.any():
-        print(f"  at step(s) {[int(k) for k in sub[flipped]]} local-global took the mirror-image buckle "
-              f"(the same shape {same[flipped].max():.3f} m away, reflected across the grippers' line)")
+        print(
+            f"  at step(s) {[int(k) for k in sub[flipped]]} local-global took the mirror-image buckle "
+            f"(the same shape {same[flipped].max():.3f} m away, reflected across the grippers' line)"
+        )
     print(f"largest gradient entry at the solutions: Newton {g_max:.2e}, local-global {g_lg:.2e}")
     met = np.median(t_newton) * 1e3 <= GOAL_MS
     print(

@@ -30,9 +30,17 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--every", type=int, default=10, help="re-run every k-th stored run (default 10)")
-    ap.add_argument("--data", default=os.path.join(ROOT, "data", "benchmark"), help="folder of results.json and the task files")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--every", type=int, default=10, help="re-run every k-th stored run (default 10)"
+    )
+    ap.add_argument(
+        "--data",
+        default=os.path.join(ROOT, "data", "benchmark"),
+        help="folder of results.json and the task files",
+    )
     args = ap.parse_args(argv)
     if args.every < 1:
         ap.error("--every must be at least 1")
@@ -41,23 +49,39 @@ def main(argv=None) -> int:
     by_id = {(p, t.id): t for p, ts in tasks.items() for t in ts}
     settings = B.Settings.from_dict(payload["settings"])
     chosen = payload["results"][:: args.every]
-    env = {k: os.environ[k] for k in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES") if k in os.environ}
-    print(f"re-running {len(chosen)} of {len(payload['results'])} stored runs; environment: {env or 'default'}", flush=True)
+    env = {
+        k: os.environ[k]
+        for k in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")
+        if k in os.environ
+    }
+    print(
+        f"re-running {len(chosen)} of {len(payload['results'])} stored runs; environment: {env or 'default'}",
+        flush=True,
+    )
     t0 = time.perf_counter()
     differ = []
     for i, stored in enumerate(chosen, 1):
         task = by_id[(stored["plant"], stored["task"])]
-        fresh = asdict(B.run_one(task, stored["controller"], stored["condition"], settings, stored["params"]))
+        fresh = asdict(
+            B.run_one(task, stored["controller"], stored["condition"], settings, stored["params"])
+        )
         if not B.same_result(stored, fresh):
             differ.append((stored, fresh))
         if i % 25 == 0 or i == len(chosen):
-            print(f"  {i}/{len(chosen)} runs, {len(differ)} different ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+            print(
+                f"  {i}/{len(chosen)} runs, {len(differ)} different ({time.perf_counter() - t0:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
     same = len(chosen) - len(differ)
-    print(f"{same} of {len(chosen)} runs reproduced in every deterministic field ({100 * same / len(chosen):.1f} %)")
+    print(
+        f"{same} of {len(chosen)} runs reproduced in every deterministic field ({100 * same / len(chosen):.1f} %)"
+    )
     for stored, fresh in differ:
         print(
             f"  {stored['plant']:7s} task {stored['task']:3d} {stored['controller']:7s} {stored['condition']:5s}: "
-            f"stored {stored['steps']:3d} steps, success {stored['success']!s:5s}, final error {1e3 * stored['final_error']:.4f} mm; "
+            f"stored {stored['steps']:3d} steps, success {stored['success']!s:5s}, "
+            f"final error {1e3 * stored['final_error']:.4f} mm; "
             f"now {fresh['steps']:3d} steps, success {fresh['success']!s:5s}, {1e3 * fresh['final_error']:.4f} mm"
         )
     return 0

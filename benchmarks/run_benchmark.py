@@ -24,11 +24,17 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--tasks", type=int, default=100, help="tasks per plant (default 100)")
-    ap.add_argument("--sweep-tasks", type=int, default=20, help="tasks per plant used to pick k and alpha")
+    ap.add_argument(
+        "--sweep-tasks", type=int, default=20, help="tasks per plant used to pick k and alpha"
+    )
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--out", default=None, help="results folder (default data/benchmark for the full run)")
+    ap.add_argument(
+        "--out", default=None, help="results folder (default data/benchmark for the full run)"
+    )
     args = ap.parse_args(argv)
     full = args.tasks >= 100
     out = args.out or os.path.join(ROOT, "data", "benchmark" if full else "benchmark-small")
@@ -38,7 +44,10 @@ def main(argv=None) -> int:
         B.save_tasks(tasks, os.path.join(out, f"tasks_{plant}.json"))
     path = os.path.join(out, "results.json")
     B.write_results(payload, path)
-    print(f"wrote {path} ({len(payload['results'])} runs, {payload['wall_time_s'] / 60:.1f} min)", file=sys.stderr)
+    print(
+        f"wrote {path} ({len(payload['results'])} runs, {payload['wall_time_s'] / 60:.1f} min)",
+        file=sys.stderr,
+    )
     print(f"{'plant':8} {'controller':9} {'condition':9} {'success':>8} {'median steps':>13}")
     for row in payload["table"]:
         print(

@@ -39,7 +39,9 @@ def chromium() -> str:
     for name in (os.environ.get("CHROMIUM"), "chromium", "chromium-browser"):
         if name and (path := shutil.which(name)):
             return path
-    pytest.skip("no Chromium browser found: install the Debian package `chromium` to run the browser tests")
+    pytest.skip(
+        "no Chromium browser found: install the Debian package `chromium` to run the browser tests"
+    )
 
 
 def dump_dom(url: str, resolver_rules: str = "MAP * ~NOTFOUND") -> str:

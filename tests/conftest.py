@@ -242,7 +242,9 @@ def rng():
     return np.random.default_rng(20240521)
 
 
-def minimised_equilibrium(c: np.ndarray, held, positions, closed: bool = False, x0=None) -> np.ndarray:
+def minimised_equilibrium(
+    c: np.ndarray, held, positions, closed: bool = False, x0=None
+) -> np.ndarray:
     """Quasi-static shape with nodes ``held`` at ``positions``, by minimising eq. (1).
 
     Computed without A: ``scipy.optimize.minimize`` (BFGS) of ``asap_energy``

@@ -33,7 +33,9 @@ SETUPS = {
 
 
 def constrained(setup) -> list[int]:
-    held = setup["gripped"] if setup["grippers"] is None else [i for p in setup["grippers"] for i in p]
+    held = (
+        setup["gripped"] if setup["grippers"] is None else [i for p in setup["grippers"] for i in p]
+    )
     return list(held) + list(setup["anchored"])
 
 
@@ -58,7 +60,10 @@ def start_state(rest, setup) -> np.ndarray:
     return asap.gripper_pose(rest[i], rest[j])[None]
 
 
-GOAL_MOVE = {"ends": np.array([[0.0, 0.05], [-0.03, -0.04]]), "pose": np.array([[-0.04, 0.05, 0.3]])}
+GOAL_MOVE = {
+    "ends": np.array([[0.0, 0.05], [-0.03, -0.04]]),
+    "pose": np.array([[-0.04, 0.05, 0.3]]),
+}
 
 
 def reachable(plant_kind: str, family: str, curvature: float = 1.0, moves: int = 10):
@@ -122,7 +127,7 @@ def test_every_controller_runs_on_both_plants_and_laws(name, plant_kind, family)
     assert np.all(np.isfinite(rec.shapes)) and np.all(np.isfinite(rec.velocities))
     assert rec.plant_converged.all() and not rec.blocked
     assert rec.error_norm[0] > 0.02  # a real task: the servoed points must move by centimetres
-    if name in ("oracle", "arap") and plant_kind == "arap" or name == "asap":
+    if (name in ("oracle", "arap") and plant_kind == "arap") or name == "asap":
         # the exact Jacobian (oracle; online ARAP is exact on the ARAP rod), and ASAP on a
         # mild, fully actuated task (law 11: 4 features, 4 inputs; law 13: 2 features, 3 inputs)
         assert rec.converged, (name, rec.residual)
@@ -238,7 +243,9 @@ def test_diminishing_rigidity_closed_form_law_11(k):
     for a, s in enumerate(setup["servoed"]):
         for h, g in enumerate(setup["gripped"]):
             block = J[2 * a : 2 * a + 2, 2 * h : 2 * h + 2]
-            assert np.allclose(block, np.exp(-k * arc_length_reference(rest, s, g)) * np.eye(2), atol=1e-14)
+            assert np.allclose(
+                block, np.exp(-k * arc_length_reference(rest, s, g)) * np.eye(2), atol=1e-14
+            )
     if k == 0.0:  # rigid: every block is the identity
         assert np.allclose(J, np.kron(np.ones((2, 2)), np.eye(2)))
 
@@ -255,6 +262,7 @@ def test_diminishing_rigidity_closed_form_law_13(k):
     s = setup["servoed"][0]
     w = np.exp(-k * min(arc_length_reference(rest, s, i), arc_length_reference(rest, s, j)))
     assert np.allclose(J[:, :2], w * np.eye(2))
+
     # the rotation column: a rigid rotation of the point about the gripper centre,
     # differentiated numerically, weighted by exp(-k d)
     def rigid(beta):

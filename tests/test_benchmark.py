@@ -17,7 +17,9 @@ import asap
 from asap import benchmark as B
 
 N = B.SETTINGS.n
-SHORT = dataclasses.replace(B.SETTINGS, loop=B.SETTINGS.loop.replace(steps=40))  # same rods, fewer steps
+SHORT = dataclasses.replace(
+    B.SETTINGS, loop=B.SETTINGS.loop.replace(steps=40)
+)  # same rods, fewer steps
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +133,9 @@ def test_imperfect_rest_moves_interior_nodes_sideways_by_the_amplitude():
         assert np.abs(np.sum(d[1:-1] * tangent, axis=1)).max() < 1e-12 * np.abs(tangent).max()
         off = np.hypot(d[:, 0], d[:, 1])
         assert 1e-7 < off.max() < 5e-6 and np.median(off[1:-1]) < 1.5e-6  # Gaussian, sigma 1 um
-        assert np.any(d[1:-1] @ np.array([0.0, 1.0]) > 0) and np.any(d[1:-1] @ np.array([0.0, 1.0]) < 0)
+        assert np.any(d[1:-1] @ np.array([0.0, 1.0]) > 0) and np.any(
+            d[1:-1] @ np.array([0.0, 1.0]) < 0
+        )
         assert np.array_equal(bent, asap.imperfect_rest(rest, 1e-6))  # seeded
     assert np.array_equal(asap.imperfect_rest(rest, 0.0), rest)
     with pytest.raises(ValueError, match="amplitude"):
@@ -186,7 +190,9 @@ def test_run_one_measures_what_it_says(arap_tasks):
     # independently: the same closed loop through asap.simulate
     rest = task.rest()
     plant = B.make_plant("arap", rest, task.constrained)
-    ctrl = asap.make_controller("oracle", rest, task.servoed, gripped=task.gripped, anchored=task.anchored, plant=plant)
+    ctrl = asap.make_controller(
+        "oracle", rest, task.servoed, gripped=task.gripped, anchored=task.anchored, plant=plant
+    )
     rec = asap.simulate(ctrl, plant, np.asarray(task.targets), SHORT.loop)
     assert r.steps == rec.steps and r.success == rec.converged
     final = np.hypot(*(rec.shapes[-1][task.servoed] - np.asarray(task.targets)).T).max()
@@ -194,16 +200,33 @@ def test_run_one_measures_what_it_says(arap_tasks):
     path = sum(np.hypot(*(rec.grippers[k + 1] - rec.grippers[k]).T).sum() for k in range(rec.steps))
     assert r.path_length == pytest.approx(path, rel=1e-12)
     assert r.sensed_nodes == N and r.step_time_us > 0
-    assert B.run_one(task, "asap", "clean", dataclasses.replace(SHORT, loop=SHORT.loop.replace(steps=2))).sensed_nodes == len(task.servoed)
+    assert B.run_one(
+        task, "asap", "clean", dataclasses.replace(SHORT, loop=SHORT.loop.replace(steps=2))
+    ).sensed_nodes == len(task.servoed)
 
 
 def test_same_result_compares_only_the_deterministic_fields():
-    a = dict(success=True, steps=12, final_error=1e-4, path_length=0.3, max_stretch=0.01,
-             max_compression=0.0, sensed_nodes=2, step_time_us=12.0)
+    a = dict(
+        success=True,
+        steps=12,
+        final_error=1e-4,
+        path_length=0.3,
+        max_stretch=0.01,
+        max_compression=0.0,
+        sensed_nodes=2,
+        step_time_us=12.0,
+    )
     assert B.same_result(a, dict(a, step_time_us=99.0))  # timings may differ
     assert B.same_result(a, dict(a, final_error=1e-4 * (1 + 1e-9)))
-    for k, v in (("success", False), ("steps", 13), ("final_error", 2e-4), ("path_length", 0.31),
-                 ("max_stretch", 0.02), ("max_compression", 0.001), ("sensed_nodes", 40)):
+    for k, v in (
+        ("success", False),
+        ("steps", 13),
+        ("final_error", 2e-4),
+        ("path_length", 0.31),
+        ("max_stretch", 0.02),
+        ("max_compression", 0.001),
+        ("sensed_nodes", 40),
+    ):
         assert not B.same_result(a, dict(a, **{k: v})), k
 
 
@@ -213,8 +236,16 @@ def test_same_result_compares_only_the_deterministic_fields():
 
 
 def _r(plant, ctrl, cond, success, steps, err, us=10.0, sensed=2):
-    return dict(plant=plant, controller=ctrl, condition=cond, success=success, steps=steps,
-                final_error=err, step_time_us=us, sensed_nodes=sensed)
+    return dict(
+        plant=plant,
+        controller=ctrl,
+        condition=cond,
+        success=success,
+        steps=steps,
+        final_error=err,
+        step_time_us=us,
+        sensed_nodes=sensed,
+    )
 
 
 def test_summarise_counts_a_hand_made_list():
@@ -229,8 +260,12 @@ def test_summarise_counts_a_hand_made_list():
     ]
     rows = B.summarise(results)
     keys = [(r["plant"], r["controller"], r["condition"]) for r in rows]
-    assert keys == [("arap", "asap", "clean"), ("arap", "asap", "noise"), ("arap", "dr", "clean"),
-                    ("elastic", "arap", "clean")]
+    assert keys == [
+        ("arap", "asap", "clean"),
+        ("arap", "asap", "noise"),
+        ("arap", "dr", "clean"),
+        ("elastic", "arap", "clean"),
+    ]
     by = dict(zip(keys, rows))
     a = by[("arap", "asap", "clean")]
     assert a["tasks"] == 3
@@ -249,16 +284,33 @@ def test_summarise_counts_a_hand_made_list():
 
 def test_sweep_row_and_best_value():
     rows = [
-        B.sweep_row(1.0, [dict(success=True, final_error=1e-4), dict(success=False, final_error=5e-2)]),
-        B.sweep_row(2.0, [dict(success=True, final_error=3e-4), dict(success=True, final_error=9e-4)]),
-        B.sweep_row(5.0, [dict(success=True, final_error=2e-4), dict(success=True, final_error=4e-4)]),
+        B.sweep_row(
+            1.0, [dict(success=True, final_error=1e-4), dict(success=False, final_error=5e-2)]
+        ),
+        B.sweep_row(
+            2.0, [dict(success=True, final_error=3e-4), dict(success=True, final_error=9e-4)]
+        ),
+        B.sweep_row(
+            5.0, [dict(success=True, final_error=2e-4), dict(success=True, final_error=4e-4)]
+        ),
     ]
-    assert rows[0] == {"value": 1.0, "success_rate": 0.5, "median_final_error": pytest.approx(0.02505)}
+    assert rows[0] == {
+        "value": 1.0,
+        "success_rate": 0.5,
+        "median_final_error": pytest.approx(0.02505),
+    }
     assert rows[1]["success_rate"] == 1.0 and rows[1]["median_final_error"] == pytest.approx(6e-4)
     # highest success rate wins; among equal rates the lower median final error
     assert B.best_value(rows) == 5.0
     assert B.best_value(rows[:2]) == 2.0
     assert B.best_value(list(reversed(rows))) == 5.0
     # a lower error does not beat a higher success rate
-    assert B.best_value([dict(value=0.1, success_rate=0.8, median_final_error=1e-6),
-                         dict(value=0.2, success_rate=0.9, median_final_error=1e-2)]) == 0.2
+    assert (
+        B.best_value(
+            [
+                dict(value=0.1, success_rate=0.8, median_final_error=1e-6),
+                dict(value=0.2, success_rate=0.9, median_final_error=1e-2),
+            ]
+        )
+        == 0.2
+    )

@@ -20,29 +20,61 @@ from asap import benchmark as B
 
 
 def run(plant="arap", task=0, controller="asap", condition="clean", success=True, steps=10, **kw):
-    r = dict(plant=plant, task=task, family="ends", controller=controller, condition=condition, success=success,
-             steps=steps, final_error=5e-4, path_length=0.1, max_stretch=0.0, max_compression=0.0,
-             step_time_us=30.0, sensed_nodes=1, params={})
+    r = dict(
+        plant=plant,
+        task=task,
+        family="ends",
+        controller=controller,
+        condition=condition,
+        success=success,
+        steps=steps,
+        final_error=5e-4,
+        path_length=0.1,
+        max_stretch=0.0,
+        max_compression=0.0,
+        step_time_us=30.0,
+        sensed_nodes=1,
+        params={},
+    )
     r.update(kw)
     return r
 
 
 def fake_task(i, plant, servoed=(10,), curvature=0.0):
-    return B.Task(i, plant, "ends" if i % 2 == 0 else "pose", curvature, list(servoed), [0, 39], None, [],
-                  [[0.0, 0.0], [0.9, 0.0]], [[0.2 + 0.1 * j, 0.01] for j in range(len(servoed))])
+    return B.Task(
+        i,
+        plant,
+        "ends" if i % 2 == 0 else "pose",
+        curvature,
+        list(servoed),
+        [0, 39],
+        None,
+        [],
+        [[0.0, 0.0], [0.9, 0.0]],
+        [[0.2 + 0.1 * j, 0.01] for j in range(len(servoed))],
+    )
 
 
 def full_grid(tasks):
-    return [run(p, t.id, c, cond, steps=5 + t.id) for p, ts in tasks.items() for t in ts
-            for c in B.CONTROLLERS for cond in B.CONDITIONS]
+    return [
+        run(p, t.id, c, cond, steps=5 + t.id)
+        for p, ts in tasks.items()
+        for t in ts
+        for c in B.CONTROLLERS
+        for cond in B.CONDITIONS
+    ]
 
 
-TASKS = {"arap": [fake_task(0, "arap"), fake_task(1, "arap", (5, 20), 1.2)],
-         "elastic": [fake_task(0, "elastic", (5, 12, 30)), fake_task(1, "elastic")]}
+TASKS = {
+    "arap": [fake_task(0, "arap"), fake_task(1, "arap", (5, 20), 1.2)],
+    "elastic": [fake_task(0, "elastic", (5, 12, 30)), fake_task(1, "elastic")],
+}
 
 
 def test_select_matches_scalars_and_collections():
-    runs = [run(controller=c, condition=d) for c in ("asap", "dr", "oracle") for d in ("clean", "noise")]
+    runs = [
+        run(controller=c, condition=d) for c in ("asap", "dr", "oracle") for d in ("clean", "noise")
+    ]
     assert len(B.select(runs, controller="dr")) == 2
     assert len(B.select(runs, controller=("asap", "oracle"), condition="noise")) == 2
     assert B.select(runs, controller="broyden") == []
@@ -50,7 +82,10 @@ def test_select_matches_scalars_and_collections():
 
 
 def test_grouped_counts_and_order():
-    runs = [run(plant=p, controller=c) for p, c in [("elastic", "dr"), ("arap", "dr"), ("arap", "asap"), ("arap", "dr")]]
+    runs = [
+        run(plant=p, controller=c)
+        for p, c in [("elastic", "dr"), ("arap", "dr"), ("arap", "asap"), ("arap", "dr")]
+    ]
     g = B.grouped(runs, ("plant", "controller"))
     assert list(g) == [("arap", "asap"), ("arap", "dr"), ("elastic", "dr")]
     assert [len(v) for v in g.values()] == [1, 2, 1]
@@ -77,7 +112,9 @@ def test_blocked_agrees_with_the_simulation_record():
     n = B.SETTINGS.n
     # grippers at both ends; two servoed nodes 0.49 m apart along the rod asked to be 0.9 m
     # apart: the controller pulls, and the force-limited robot must stop
-    far = B.Task(0, "arap", "ends", 0.0, [10, 29], [0, n - 1], None, [], [], [[0.0, 0.1], [0.9, 0.1]])
+    far = B.Task(
+        0, "arap", "ends", 0.0, [10, 29], [0, n - 1], None, [], [], [[0.0, 0.1], [0.9, 0.1]]
+    )
     near_target = rest[[10, 29]] + [[0.0, 0.01], [0.0, 0.01]]
     near = replace(far, targets=near_target.tolist())
     runs = [B.replay(t, "asap", "clean") for t in (far, near)]
@@ -150,8 +187,14 @@ def test_headline_table_cells_counted_by_hand():
         runs.append(run("arap", task, "asap", "clean", success=ok, steps=steps))
         runs.append(run("arap", task, "asap", "noise", success=False, steps=300))
     runs.append(run("arap", 0, "arap", "clean", success=True, steps=7))
-    text = B.headline_table(runs, plants=("arap",), controllers=("asap", "arap"), conditions=("clean", "noise"),
-                            plant_labels={"arap": "ARAP rod"}, controller_labels={"arap": "online ARAP"})
+    text = B.headline_table(
+        runs,
+        plants=("arap",),
+        controllers=("asap", "arap"),
+        conditions=("clean", "noise"),
+        plant_labels={"arap": "ARAP rod"},
+        controller_labels={"arap": "online ARAP"},
+    )
     lines = text.to_markdown().splitlines()
     assert lines[0] == "| plant | controller | clean | noise | tasks |"
     assert lines[2] == "| ARAP rod | asap | 67 % (15) | 0 % (–) | 3 |"
@@ -161,7 +204,9 @@ def test_headline_table_cells_counted_by_hand():
 
 def _payload(runs):
     sweeps = {"arap": {"dr_k": [], "broyden_alpha": []}}
-    return B.results_payload(B.SETTINGS, sweeps, {"arap": {"k": 5.0, "alpha": 0.1}}, runs, 1.0, sweep_tasks=20)
+    return B.results_payload(
+        B.SETTINGS, sweeps, {"arap": {"k": 5.0, "alpha": 0.1}}, runs, 1.0, sweep_tasks=20
+    )
 
 
 def test_write_then_load_results_round_trips(tmp_path):
@@ -172,7 +217,11 @@ def test_write_then_load_results_round_trips(tmp_path):
     back = B.load_results(str(path))
     assert back["results"] == runs
     assert B.Settings.from_dict(back["settings"]) == B.SETTINGS
-    assert back["sweep_setup"] == {"tasks": 20, "k_values": list(B.K_VALUES), "alpha_values": list(B.ALPHA_VALUES)}
+    assert back["sweep_setup"] == {
+        "tasks": 20,
+        "k_values": list(B.K_VALUES),
+        "alpha_values": list(B.ALPHA_VALUES),
+    }
 
 
 @pytest.mark.parametrize(
@@ -222,7 +271,15 @@ def test_a_stored_run_survives_json_and_reruns_the_same(plant, controller):
     """What the chapter's re-run check relies on: a Result written to JSON and read
     back is ``same_result`` as a fresh run, and a changed metric is noticed."""
     task = B.Task(0, plant, "ends", 0.0, [20], [0, 39], None, [], [], [[0.5, 0.05]])
-    stored = json.loads(json.dumps(asdict(B.run_one(task, controller, "noise", params={"k": 5.0} if controller == "dr" else {}))))
+    stored = json.loads(
+        json.dumps(
+            asdict(
+                B.run_one(
+                    task, controller, "noise", params={"k": 5.0} if controller == "dr" else {}
+                )
+            )
+        )
+    )
     fresh = asdict(B.run_one(task, controller, "noise", params=stored["params"]))
     assert B.same_result(stored, fresh)
     assert not B.same_result(stored, {**fresh, "steps": fresh["steps"] + 1})

@@ -16,20 +16,14 @@ browser tests are skipped.
 
 from __future__ import annotations
 
-import os
 import re
-import shutil
-import subprocess
-import tempfile
 from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
-
-from built_book import HTML, ROOT, dump_dom, require_build as _require_build  # noqa: E402
-
-
+from built_book import HTML, dump_dom
+from built_book import require_build as _require_build
 
 #: pages that must exist and contain display math: a prose chapter and a notebook
 REQUIRED_PAGES = ("book/problem.html", "notebooks/01_asap_energy.html")
@@ -43,10 +37,6 @@ RAW_TEX = ("$$", "\\begin{", "\\end{", "\\[", "\\]", "\\(", "\\)")
 
 #: the elements MathJax is asked to typeset (myst-parser marks them so)
 MATH_CLASSES = {"math", "notranslate"}
-
-
-
-
 
 
 def _pages_with_math() -> list[str]:
@@ -63,14 +53,30 @@ def _pages_with_math() -> list[str]:
 
 
 def _all_pages() -> list[Path]:
-    return sorted(p for p in HTML.rglob("*.html") if not p.relative_to(HTML).as_posix().startswith("_"))
+    return sorted(
+        p for p in HTML.rglob("*.html") if not p.relative_to(HTML).as_posix().startswith("_")
+    )
 
 
 class _Page(HTMLParser):
     """Collects script sources, math elements and visible text of an HTML page."""
 
     SKIP_TEXT = {"script", "style", "pre", "code", "textarea", "mjx-assistive-mml"}
-    VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source", "track", "wbr"}
+    VOID = {
+        "area",
+        "base",
+        "br",
+        "col",
+        "embed",
+        "hr",
+        "img",
+        "input",
+        "link",
+        "meta",
+        "source",
+        "track",
+        "wbr",
+    }
 
     def __init__(self) -> None:
         super().__init__(convert_charrefs=True)
@@ -155,7 +161,9 @@ def test_no_page_loads_a_script_or_a_style_from_the_network():
     remote = {}
     for page in _all_pages():
         parsed = _parse(page.read_text(encoding="utf-8", errors="replace"))
-        bad = [u for u in parsed.scripts + parsed.styles if urlsplit(u).scheme or u.startswith("//")]
+        bad = [
+            u for u in parsed.scripts + parsed.styles if urlsplit(u).scheme or u.startswith("//")
+        ]
         if bad:
             remote[page.relative_to(HTML).as_posix()] = bad
     assert not remote, f"pages load files from the network: {remote}"

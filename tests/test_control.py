@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import arc_points, central_difference, dofs, minimised_equilibrium, polyline_points, ring_points
+from conftest import (
+    arc_points,
+    central_difference,
+    dofs,
+    minimised_equilibrium,
+    polyline_points,
+    ring_points,
+)
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -20,9 +27,13 @@ def _curved(n: int = 12) -> np.ndarray:
 # --------------------------------------------------------------------------
 
 
-def _run_law_11(rest, gripped, servoed, anchored=(), closed=False, gain=1.0, dt=0.1, steps=400, seed=0):
+def _run_law_11(
+    rest, gripped, servoed, anchored=(), closed=False, gain=1.0, dt=0.1, steps=400, seed=0
+):
     rng = np.random.default_rng(seed)
-    ctrl = asap.ShapeController(rest, servoed, gripped=gripped, anchored=anchored, gain=gain, closed=closed)
+    ctrl = asap.ShapeController(
+        rest, servoed, gripped=gripped, anchored=anchored, gain=gain, closed=closed
+    )
     plant = asap.ASAPRod(rest, list(gripped) + list(anchored), closed=closed)
     q_g = rest[list(gripped)].copy()
     q_a = rest[list(anchored)].reshape(-1, 2)
@@ -49,7 +60,9 @@ def _run_law_11(rest, gripped, servoed, anchored=(), closed=False, gain=1.0, dt=
         # one gripper plus an anchor: J_sg is 2 x 2
         dict(rest=_curved(15), gripped=[14], servoed=[7], anchored=[0]),
         # a ring held at two opposite nodes
-        dict(rest=ring_points(16, 1.0, 0.1, 3, (0, 0)), gripped=[0, 8], servoed=[4, 12], closed=True),
+        dict(
+            rest=ring_points(16, 1.0, 0.1, 3, (0, 0)), gripped=[0, 8], servoed=[4, 12], closed=True
+        ),
         # fewer servoed coordinates than gripped ones: J_sg J_sg^+ = I still
         dict(rest=_curved(20), gripped=[0, 19], servoed=[10]),
     ],
@@ -83,11 +96,16 @@ def test_gripper_poses_jacobian_is_derivative_of_gripped_nodes():
     grippers = [(0, 1), (9, 8)]  # the second pair is given in reverse order: g1 is node 9
     ctrl = asap.ShapeController(rest, [5], grippers=grippers)
     lengths = [np.hypot(*(rest[j] - rest[i])) for i, j in grippers]
-    poses = np.array([asap.gripper_pose(rest[i], rest[j]) for i, j in grippers]) + [[0.1, 0.0, 0.3], [0, -0.2, -0.5]]
+    poses = np.array([asap.gripper_pose(rest[i], rest[j]) for i, j in grippers]) + [
+        [0.1, 0.0, 0.3],
+        [0, -0.2, -0.5],
+    ]
 
     def nodes(p):
         p = p.reshape(-1, 3)
-        return np.concatenate([asap.gripped_nodes_from_pose(p[h], lengths[h]).ravel() for h in range(len(p))])
+        return np.concatenate(
+            [asap.gripped_nodes_from_pose(p[h], lengths[h]).ravel() for h in range(len(p))]
+        )
 
     J_gp = ctrl.gripper_poses_jacobian(poses)
     assert J_gp.shape == (8, 6)
@@ -173,7 +191,9 @@ def test_scalar_gain_equals_its_matrix(k, seed):
     rest = _curved(10)
     q_s, q_sd = rest[[2, 7]] + 0.05 * rng.standard_normal((2, 2)), rest[[2, 7]]
     v_scalar = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=k).velocity(q_s, q_sd)
-    v_matrix = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=k * np.eye(4)).velocity(q_s, q_sd)
+    v_matrix = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=k * np.eye(4)).velocity(
+        q_s, q_sd
+    )
     v_diag = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=[k] * 4).velocity(q_s, q_sd)
     v_unit = asap.ShapeController(rest, [2, 7], gripped=[0, 9]).velocity(q_s, q_sd)
     np.testing.assert_allclose(v_matrix, v_scalar, rtol=1e-12, atol=1e-15)
@@ -185,13 +205,14 @@ def test_matrix_gains_weight_the_velocity():
     rng = np.random.default_rng(7)
     rest = _curved(10)
     M = asap.ASAPModel(rest)
-    A = M.A
     e = 0.05 * rng.standard_normal((2, 2))
     # law (11): v = -K J^+ e with a non-uniform (symmetric positive definite) gain
     K = np.diag([1.0, 2.0, 3.0, 4.0]) + 0.3 * (np.eye(4, k=1) + np.eye(4, k=-1))
     ctrl = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=K)
     J = asap.servo_jacobian(M, [0, 9], [2, 7])
-    np.testing.assert_allclose(ctrl.velocity(rest[[2, 7]] + e, rest[[2, 7]]).ravel(), -K @ np.linalg.pinv(J) @ e.ravel())
+    np.testing.assert_allclose(
+        ctrl.velocity(rest[[2, 7]] + e, rest[[2, 7]]).ravel(), -K @ np.linalg.pinv(J) @ e.ravel()
+    )
     # law (13): v = -K J_sp^+ e, K weighting translation and rotation differently
     Kp = np.diag([1.0, 1.0, 0.2])
     ctrl13 = asap.ShapeController(rest, [4], grippers=[(8, 9)], anchored=[0], gain=[1.0, 1.0, 0.2])
@@ -203,7 +224,9 @@ def test_matrix_gains_weight_the_velocity():
 
 
 def test_rows_follow_servoed_and_columns_follow_gripped():
-    rest = polyline_points([0.3, -0.2, 0.5, 0.1, -0.4, 0.2, 0.3, -0.1, 0.2], [1.0] * 10, 0.2, (0, 0))
+    rest = polyline_points(
+        [0.3, -0.2, 0.5, 0.1, -0.4, 0.2, 0.3, -0.1, 0.2], [1.0] * 10, 0.2, (0, 0)
+    )
     servoed, gripped = [2, 5, 8], [0, 4, 10]
     J = asap.ShapeController(rest, servoed, gripped=gripped).J_sg
     ps, pg = [2, 0, 1], [1, 2, 0]
@@ -220,19 +243,25 @@ def test_anchored_nodes_are_held_still_but_not_commanded():
     v = ctrl.velocity(rest[servoed] + 0.01, rest[servoed])
     assert v.shape == (2, 2)  # one row per gripped node; none for the anchor
     M = asap.ASAPModel(rest)
-    A = M.A
-    np.testing.assert_allclose(ctrl.J_sg, asap.servo_jacobian(M, gripped + anchored, servoed)[:, :4], atol=1e-12)
+    np.testing.assert_allclose(
+        ctrl.J_sg, asap.servo_jacobian(M, gripped + anchored, servoed)[:, :4], atol=1e-12
+    )
     free_ctrl = asap.ShapeController(rest, servoed, gripped=gripped)
     assert np.abs(ctrl.J_sg - free_ctrl.J_sg).max() > 1e-2  # the anchor changes J
     # independent check: differences of the minimised equilibrium with the anchor held at rest
     held = gripped + anchored
 
     def servoed_at(qg):
-        return minimised_equilibrium(rest, held, np.vstack([qg.reshape(-1, 2), rest[anchored]]))[servoed]
+        return minimised_equilibrium(rest, held, np.vstack([qg.reshape(-1, 2), rest[anchored]]))[
+            servoed
+        ]
 
     h = 0.05
     J_fd = np.column_stack(
-        [(servoed_at(rest[gripped].ravel() + h * np.eye(4)[j]) - rest[servoed]).ravel() / h for j in range(4)]
+        [
+            (servoed_at(rest[gripped].ravel() + h * np.eye(4)[j]) - rest[servoed]).ravel() / h
+            for j in range(4)
+        ]
     )
     np.testing.assert_allclose(ctrl.J_sg, J_fd, atol=1e-6)
 
@@ -242,7 +271,6 @@ def test_ring_controller():
     gripped, servoed = [0, 4, 8], [2, 10]
     ctrl = asap.ShapeController(rest, servoed, gripped=gripped, closed=True)
     M = asap.ASAPModel(rest, closed=True)
-    A = M.A
     np.testing.assert_allclose(ctrl.J_sg, asap.servo_jacobian(M, gripped, servoed))
     # the open rod through the same nodes behaves differently (no closing triads)
     open_ctrl = asap.ShapeController(rest, servoed, gripped=gripped)
@@ -265,8 +293,12 @@ def test_pose_feature_error_and_jacobian():
     q_s = plant.equilibrium(q_g)[servoed]
     mid, d = (q_s[0] + q_s[1]) / 2, q_s[1] - q_s[0]
     beta = np.arctan2(d[1], d[0])
-    target = np.array([0.1, 0.2, beta - 2 * np.pi + 0.3])  # the angle error is wrapped: 2 pi apart is 0.3 away
-    np.testing.assert_allclose(ctrl.error(q_s, target), [mid[0] - 0.1, mid[1] - 0.2, -0.3], atol=1e-12)
+    target = np.array(
+        [0.1, 0.2, beta - 2 * np.pi + 0.3]
+    )  # the angle error is wrapped: 2 pi apart is 0.3 away
+    np.testing.assert_allclose(
+        ctrl.error(q_s, target), [mid[0] - 0.1, mid[1] - 0.2, -0.3], atol=1e-12
+    )
     # the Jacobian is d(pose)/d(q_g) through the plant
     J = ctrl.jacobian(q_s=q_s)
     assert J.shape == (3, 4)
@@ -330,7 +362,9 @@ def test_lean_velocity_equals_the_pseudo_inverse_law(servoed, law, gain):
         poses = None if law == 11 else rng.normal(size=(1, 3)) * [0.5, 0.5, 4.0]
         v = ctrl.velocity(q_s, q_sd, poses)
         assert v.shape == ((2, 2) if law == 11 else (1, 3))
-        np.testing.assert_allclose(v.ravel(), _reference_velocity(ctrl, q_s, q_sd, poses), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            v.ravel(), _reference_velocity(ctrl, q_s, q_sd, poses), rtol=1e-9, atol=1e-12
+        )
         # other valid spellings of the same input (lists, flat stacking) take the checked path: same answer
         v2 = ctrl.velocity(q_s.tolist(), q_sd.ravel(), None if poses is None else poses.tolist())
         np.testing.assert_allclose(v2, v, rtol=1e-9, atol=1e-13)
@@ -338,7 +372,10 @@ def test_lean_velocity_equals_the_pseudo_inverse_law(servoed, law, gain):
 
 def test_lean_velocity_rejects_what_the_checked_path_rejects():
     rest = _curved(14)
-    for kw, poses in ((dict(gripped=[0, 13]), None), (dict(grippers=[(12, 13)], anchored=[0, 1]), np.zeros((1, 3)))):
+    for kw, poses in (
+        (dict(gripped=[0, 13]), None),
+        (dict(grippers=[(12, 13)], anchored=[0, 1]), np.zeros((1, 3))),
+    ):
         ctrl = asap.ShapeController(rest, [4, 9], **kw)
         q = rest[[4, 9]].copy()
         for bad in (np.nan, np.inf, -np.inf):
@@ -384,7 +421,9 @@ def test_lean_law_13_falls_back_when_the_rotation_column_is_in_the_translation_s
         assert np.linalg.matrix_rank(J) == 2
         assert step(q_s, q_sd, poses) is None
     # and where J_sp has full rank, the step is the pseudo-inverse law
-    full = SimpleNamespace(J_sg=rng.standard_normal((4, 4)), rig=rig, servoed=(4, 9), grip_lengths=np.array([0.1]))
+    full = SimpleNamespace(
+        J_sg=rng.standard_normal((4, 4)), rig=rig, servoed=(4, 9), grip_lengths=np.array([0.1])
+    )
     step = OfflineStep.build(full, Positions(2), 0.8 * np.eye(3))
     poses = np.array([[0.1, 0.2, 0.7]])
     J = full.J_sg @ asap.gripper_poses_jacobian(poses, [0.1])
@@ -413,7 +452,13 @@ def test_rod_points_and_points_at_interpolate_between_the_two_closest_nodes():
 
 @pytest.mark.parametrize(
     "at, match",
-    [([], "non-empty"), ([1.0, np.nan], "NaN"), ([-0.1], "on the rod"), ([11.5], "on the rod"), ([[1.0, 2.0]], "list")],
+    [
+        ([], "non-empty"),
+        ([1.0, np.nan], "NaN"),
+        ([-0.1], "on the rod"),
+        ([11.5], "on the rod"),
+        ([[1.0, 2.0]], "list"),
+    ],
 )
 def test_rod_points_rejects_bad_positions(at, match):
     with pytest.raises(ValueError, match=match):
@@ -439,7 +484,10 @@ def test_weighted_points_jacobian_is_the_derivative_of_the_points():
     assert ctrl.n_features == 6 and ctrl.sensed_nodes == len(nodes)
     q = plant.equilibrium(q_g)
     np.testing.assert_allclose(ctrl.points(q[nodes]), asap.points_at(q, at))
-    np.testing.assert_allclose(ctrl.error(q[nodes], asap.points_at(rest, at)), (asap.points_at(q, at) - asap.points_at(rest, at)).ravel())
+    np.testing.assert_allclose(
+        ctrl.error(q[nodes], asap.points_at(rest, at)),
+        (asap.points_at(q, at) - asap.points_at(rest, at)).ravel(),
+    )
 
 
 def test_law_11_servoes_points_between_nodes_at_the_exact_rate():

@@ -30,8 +30,7 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
-from asap import ARAPRod, straight_rod
-from asap import ElasticRod
+from asap import ARAPRod, ElasticRod, straight_rod
 
 L, EI = 1.0, 1.0
 EA_STIFF = 1e6  # nearly inextensible: EA L^2 / EI = 1e6
@@ -240,7 +239,7 @@ def test_curved_cantilever_matches_castigliano(turn):
     dev = []
     for n in (51, 101, 201):
         h = L / (n - 1)
-        x = lambda s: r * np.sin(s / r)  # noqa: E731 - the arc's abscissa at arc length s
+        x = lambda s: r * np.sin(s / r)
         exact = P / EI * quad(lambda s: (x(L) - x(s)) ** 2, h / 2, L, epsabs=1e-14)[0]
         c = arc(n, turn)
         tips = []
@@ -283,7 +282,8 @@ def test_gradient_matches_finite_differences_of_the_energy(closed):
     eps = 1e-6
     fd = np.array(
         [
-            (rod.energy((x + eps * e).reshape(-1, 2)) - rod.energy((x - eps * e).reshape(-1, 2))) / (2 * eps)
+            (rod.energy((x + eps * e).reshape(-1, 2)) - rod.energy((x - eps * e).reshape(-1, 2)))
+            / (2 * eps)
             for e in np.eye(x.size)
         ]
     )
@@ -372,7 +372,9 @@ def test_axial_compression_buckles_into_the_elastica(shortening):
     if np.sign(qa[n // 2, 1]) != np.sign(q[n // 2, 1]):
         qa[:, 1] *= -1  # the two solvers may buckle to opposite sides
     diff = np.abs(qa - q).max()
-    print(f"shortening {shortening}: max |q_elastic - q_ARAP| = {diff * 1e3:.3f} mm, midspan {mid:.4f} m")
+    print(
+        f"shortening {shortening}: max |q_elastic - q_ARAP| = {diff * 1e3:.3f} mm, midspan {mid:.4f} m"
+    )
     assert diff < 2e-3 * L
 
 
@@ -390,8 +392,12 @@ def test_escape_side_does_not_hang_on_round_off():
         assert fix_sign(w)[1] == pytest.approx(0.5)  # entry 1 comes first
         assert fix_sign(-w)[1] == pytest.approx(0.5)
     u = np.array([0.2, -0.9, 0.4])
-    assert np.array_equal(fix_sign(u), -u) and np.array_equal(fix_sign(-u), -u)  # no tie: largest positive
-    assert np.array_equal(fix_sign(np.array([0.3, 0.6, -0.5999])), [0.3, 0.6, -0.5999])  # 2e-4 apart: no tie
+    assert np.array_equal(fix_sign(u), -u) and np.array_equal(
+        fix_sign(-u), -u
+    )  # no tie: largest positive
+    assert np.array_equal(
+        fix_sign(np.array([0.3, 0.6, -0.5999])), [0.3, 0.6, -0.5999]
+    )  # 2e-4 apart: no tie
 
 
 EA_COLUMN = 1e4
@@ -445,7 +451,9 @@ def test_perfect_column_buckles_within_two_solves():
     first = rod.buckled
     q = rod.equilibrium(c[[0, 1]])
     assert rod.converged and (first or rod.buckled)
-    assert abs(q[-1, 1]) == pytest.approx(elastica_cantilever_tip(P, L - 0.5 * L / (n - 1)), rel=3e-3)
+    assert abs(q[-1, 1]) == pytest.approx(
+        elastica_cantilever_tip(P, L - 0.5 * L / (n - 1)), rel=3e-3
+    )
 
 
 def test_perfect_column_buckles_in_one_solve():

@@ -53,11 +53,15 @@ def _fd_jacobian(c, closed, gripped, servoed, h):
     for j in range(qg0.size):
         qg = qg0.copy()
         qg[j] += h
-        cols.append((minimised_equilibrium(c, gripped, qg, closed)[servoed] - c[servoed]).ravel() / h)
+        cols.append(
+            (minimised_equilibrium(c, gripped, qg, closed)[servoed] - c[servoed]).ravel() / h
+        )
     return np.column_stack(cols)
 
 
-@pytest.mark.parametrize("grip", ["two ends", "three nodes", "end pairs", "interior", "pair and anchor"])
+@pytest.mark.parametrize(
+    "grip", ["two ends", "three nodes", "end pairs", "interior", "pair and anchor"]
+)
 @settings(max_examples=5, phases=NO_SHRINK)  # each example runs many minimisations: do not shrink
 @given(r=open_rests(6, 10) | ring_rests(6, 10), seed=seeds)
 def test_servo_jacobian_is_derivative_of_minimised_equilibrium(r: Rest, grip, seed):
@@ -73,7 +77,9 @@ def test_servo_jacobian_is_derivative_of_minimised_equilibrium(r: Rest, grip, se
     J_fd = _fd_jacobian(r.c, r.closed, gripped, servoed, h)
     np.testing.assert_allclose(J, J_fd, atol=1e-6)
     # the plain dense matrix (Schur-complement route) gives the same J
-    np.testing.assert_allclose(asap.schur_servo_jacobian(A.toarray(), gripped, servoed), J_fd, atol=1e-6)
+    np.testing.assert_allclose(
+        asap.schur_servo_jacobian(A.toarray(), gripped, servoed), J_fd, atol=1e-6
+    )
 
 
 @given(r=rests(4, 30), seed=seeds)
@@ -88,7 +94,9 @@ def test_two_gripped_nodes_move_the_rod_by_a_similarity(r: Rest, seed):
     M = asap.ASAPModel(r.c, closed=r.closed)
     A = M.A
     np.testing.assert_allclose(asap.servo_jacobian(M, [i, j], servoed), expected, atol=1e-7)
-    np.testing.assert_allclose(asap.schur_servo_jacobian(A.toarray(), [i, j], servoed), expected, atol=1e-7)
+    np.testing.assert_allclose(
+        asap.schur_servo_jacobian(A.toarray(), [i, j], servoed), expected, atol=1e-7
+    )
 
 
 def _moderate_rest(kind: str, n: int) -> tuple[np.ndarray, bool]:
@@ -96,7 +104,9 @@ def _moderate_rest(kind: str, n: int) -> tuple[np.ndarray, bool]:
     if kind == "arc":
         return arc_points(n, 1.0, 2.5, 0.3, (0.5, -1.0)), False
     if kind == "polyline":
-        return polyline_points(rng.uniform(-0.3, 0.3, n - 2), rng.uniform(0.5, 1.5, n - 1), 0.0, (0, 0)), False
+        return polyline_points(
+            rng.uniform(-0.3, 0.3, n - 2), rng.uniform(0.5, 1.5, n - 1), 0.0, (0, 0)
+        ), False
     phi = 2 * np.pi * np.arange(n) / n
     return np.stack([np.cos(phi), 0.6 * np.sin(phi)], axis=1), True  # an elliptic ring
 
@@ -116,7 +126,9 @@ def test_factor_route_agrees_with_schur_route(kind, n):
     for gripped, servoed in setups:
         J_factor = asap.servo_jacobian(M, gripped, servoed)
         J_dense = asap.schur_servo_jacobian(A.toarray(), gripped, servoed)
-        J_sparse = asap.schur_servo_jacobian(sp.csr_matrix(A), gripped, servoed)  # no factor attached
+        J_sparse = asap.schur_servo_jacobian(
+            sp.csr_matrix(A), gripped, servoed
+        )  # no factor attached
         scale = max(1.0, np.abs(J_factor).max())
         np.testing.assert_allclose(J_dense, J_factor, atol=1e-7 * scale)
         np.testing.assert_allclose(J_sparse, J_factor, atol=1e-7 * scale)
@@ -188,7 +200,6 @@ def test_rows_follow_servoed_and_columns_follow_gripped(r: Rest, seed):
     nodes = rng.permutation(r.n)
     gripped, servoed = [int(v) for v in nodes[:3]], [int(v) for v in nodes[3:6]]
     M = asap.ASAPModel(r.c, closed=r.closed)
-    A = M.A
     J = asap.servo_jacobian(M, gripped, servoed)
     ps, pg = rng.permutation(3), rng.permutation(3)
     J_perm = asap.servo_jacobian(M, [gripped[i] for i in pg], [servoed[i] for i in ps])
@@ -203,7 +214,9 @@ def test_jacobian_reproduces_rigid_motions_of_the_grip(r: Rest, seed):
     gripped, servoed = [int(v) for v in nodes[:3]], [int(v) for v in nodes[3:]]
     J = asap.servo_jacobian(asap.ASAPModel(r.c, closed=r.closed), gripped, servoed)
     N = asap.null_space_basis(r.c, closed=r.closed)
-    np.testing.assert_allclose(J @ N[dofs(gripped)], N[dofs(servoed)], atol=1e-8 * (1 + np.abs(N).max()))
+    np.testing.assert_allclose(
+        J @ N[dofs(gripped)], N[dofs(servoed)], atol=1e-8 * (1 + np.abs(N).max())
+    )
 
 
 # --------------------------------------------------------------------------
@@ -255,14 +268,24 @@ def test_gripper_jacobian_closed_form(beta, lg):
     np.testing.assert_allclose(J, expected, atol=1e-14 * (1 + lg))
 
 
-@given(x=st.floats(-10, 10), y=st.floats(-10, 10), beta=st.floats(-np.pi, np.pi), lg=st.floats(1e-2, 10.0))
+@given(
+    x=st.floats(-10, 10),
+    y=st.floats(-10, 10),
+    beta=st.floats(-np.pi, np.pi),
+    lg=st.floats(1e-2, 10.0),
+)
 def test_gripper_jacobian_is_derivative_of_gripped_nodes(x, y, beta, lg):
     pose = np.array([x, y, beta])
     J_fd = central_difference(lambda p: asap.gripped_nodes_from_pose(p, lg), pose, 1e-6)
     np.testing.assert_allclose(asap.gripper_jacobian(beta, lg), J_fd, atol=1e-7 * (1 + lg))
 
 
-@given(x=st.floats(-10, 10), y=st.floats(-10, 10), beta=st.floats(-np.pi + 1e-9, np.pi), lg=st.floats(1e-2, 10.0))
+@given(
+    x=st.floats(-10, 10),
+    y=st.floats(-10, 10),
+    beta=st.floats(-np.pi + 1e-9, np.pi),
+    lg=st.floats(1e-2, 10.0),
+)
 def test_gripper_pose_and_gripped_nodes_are_inverses(x, y, beta, lg):
     pose = np.array([x, y, beta])
     g = asap.gripped_nodes_from_pose(pose, lg)
@@ -284,7 +307,9 @@ def test_gripped_nodes_from_gripper_pose_round_trip(g):
     pose = asap.gripper_pose(g1, g2)
     np.testing.assert_allclose(pose[:2], (g1 + g2) / 2, atol=1e-12)
     assert pose[2] == pytest.approx(np.arctan2(*(g2 - g1)[::-1]))
-    np.testing.assert_allclose(asap.gripped_nodes_from_pose(pose, lg), np.vstack([g1, g2]), atol=1e-10)
+    np.testing.assert_allclose(
+        asap.gripped_nodes_from_pose(pose, lg), np.vstack([g1, g2]), atol=1e-10
+    )
 
 
 @given(q=st.lists(st.floats(-10, 10), min_size=4, max_size=4))
@@ -298,6 +323,7 @@ def test_point_pose_and_its_jacobian(q):
     assert np.sin(pose[2]) * np.hypot(*(qj - qi)) == pytest.approx(qj[1] - qi[1], abs=1e-10)
     J = asap.point_pose_jacobian(qi, qj)
     assert J.shape == (3, 4)
+
     def unwrapped(x):  # the angle taken continuously through the atan2 cut at +-pi
         p = asap.point_pose(x[:2], x[2:])
         p[2] = pose[2] + np.angle(np.exp(1j * (p[2] - pose[2])))
@@ -318,10 +344,14 @@ def test_wrap_angle(a):
 
 
 def test_wrap_angle_arrays_and_edges():
-    np.testing.assert_allclose(asap.wrap_angle([np.pi, -np.pi, 3 * np.pi / 2, 0.0]), [-np.pi, -np.pi, -np.pi / 2, 0.0])
+    np.testing.assert_allclose(
+        asap.wrap_angle([np.pi, -np.pi, 3 * np.pi / 2, 0.0]), [-np.pi, -np.pi, -np.pi / 2, 0.0]
+    )
 
 
 def test_gripper_pose_examples():
     np.testing.assert_allclose(asap.gripper_pose([0, 0], [0, 2]), [0, 1, np.pi / 2])
     np.testing.assert_allclose(asap.gripper_pose([1, 1], [0, 1]), [0.5, 1, np.pi])
-    np.testing.assert_allclose(asap.gripped_nodes_from_pose([0, 1, np.pi / 2], 2.0), [[0, 0], [0, 2]], atol=1e-15)
+    np.testing.assert_allclose(
+        asap.gripped_nodes_from_pose([0, 1, np.pi / 2], 2.0), [[0, 0], [0, 2]], atol=1e-15
+    )

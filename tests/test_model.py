@@ -61,7 +61,9 @@ def test_rod_length_closed_forms():
     n, r = 12, 1.7
     phi = 2 * np.pi * np.arange(n) / n
     ring = r * np.stack([np.cos(phi), np.sin(phi)], 1)
-    assert asap.rod_length(ring, closed=True) == pytest.approx(2 * n * r * np.sin(np.pi / n), rel=1e-12)
+    assert asap.rod_length(ring, closed=True) == pytest.approx(
+        2 * n * r * np.sin(np.pi / n), rel=1e-12
+    )
     assert asap.rod_length(ring) == pytest.approx(2 * (n - 1) * r * np.sin(np.pi / n), rel=1e-12)
     # 3-4-5 polyline; flat stacking accepted
     assert asap.rod_length(np.array([0, 0, 3, 0, 3, 4.0])) == pytest.approx(7.0)
@@ -135,7 +137,9 @@ def test_factor_reproduces_A(r: Rest):
 @pytest.mark.parametrize("fold", [np.pi, np.pi - 1e-4, 3.0])
 def test_factor_of_folded_triads(fold):
     # hairpin turns: the end nodes of a triad (nearly) coincide at rest, g ~ 0 in the factor
-    c = polyline_points([0.3, fold, -0.2, -fold, 0.1], [1.0, 1.0, 1.0, 1.0, 1.0, 1.0], 0.4, (1.0, -2.0))
+    c = polyline_points(
+        [0.3, fold, -0.2, -fold, 0.1], [1.0, 1.0, 1.0, 1.0, 1.0, 1.0], 0.4, (1.0, -2.0)
+    )
     A = asap.asap_matrix(c)
     D = asap.asap_factor(c)
     np.testing.assert_allclose((-(D.T @ D)).toarray(), A.toarray(), atol=1e-12)
@@ -180,8 +184,13 @@ def test_gradient_is_minus_A_q(r: Rest, seed):
 def test_gradients_match_finite_differences(r: Rest, seed):
     q = _random_shape(r, seed)
     h = 1e-6 * (1.0 + np.abs(q).max())
-    for energy, gradient in [(asap.asap_energy, asap.asap_gradient), (asap.arap_energy, asap.arap_gradient)]:
-        fd = central_difference(lambda x: energy(x.reshape(-1, 2), r.c, closed=r.closed), q.ravel(), h)
+    for energy, gradient in [
+        (asap.asap_energy, asap.asap_gradient),
+        (asap.arap_energy, asap.arap_gradient),
+    ]:
+        fd = central_difference(
+            lambda x: energy(x.reshape(-1, 2), r.c, closed=r.closed), q.ravel(), h
+        )
         g = gradient(q, r.c, closed=r.closed).ravel()
         np.testing.assert_allclose(g, fd.ravel(), atol=1e-5 * (1.0 + np.abs(g).max()))
 
@@ -197,7 +206,13 @@ def test_arap_energy_bounds_asap_energy(r: Rest, seed, amplitude):
     assert Er == pytest.approx(Er_ref, rel=1e-9, abs=1e-12)
 
 
-@given(r=rests(), theta=st.floats(-np.pi, np.pi), tx=st.floats(-5, 5), ty=st.floats(-5, 5), lam=st.floats(0.1, 10))
+@given(
+    r=rests(),
+    theta=st.floats(-np.pi, np.pi),
+    tx=st.floats(-5, 5),
+    ty=st.floats(-5, 5),
+    lam=st.floats(0.1, 10),
+)
 def test_triad_scales_of_similarities(r: Rest, theta, tx, ty, lam):
     m = r.n if r.closed else r.n - 2
     rigid = r.c @ rot(theta).T + [tx, ty]
@@ -225,7 +240,9 @@ def test_H_equals_s_R_through_energies(r: Rest, seed, amplitude):
     s = asap.triad_scales(q, r.c, closed=r.closed)
     _, _, s_ref = ref_energies(q, r.c, r.closed)
     np.testing.assert_allclose(s, s_ref, rtol=1e-9, atol=1e-12)
-    cb2 = np.array([np.sum((r.c[list(t)] - r.c[list(t)].mean(0)) ** 2) for t in ref_triads(r.n, r.closed)])
+    cb2 = np.array(
+        [np.sum((r.c[list(t)] - r.c[list(t)].mean(0)) ** 2) for t in ref_triads(r.n, r.closed)]
+    )
     gap = asap.arap_energy(q, r.c, r.closed) - asap.asap_energy(q, r.c, r.closed)
     assert gap == pytest.approx(0.5 * np.sum((1 - s) ** 2 * cb2), rel=1e-7, abs=1e-11)
 
@@ -262,7 +279,9 @@ def test_bent_isosceles_triad_scale_is_cos_theta():
     # Fig. 2 / eq. (15): a straight triad bent symmetrically by theta at the centre node keeps s = cos(theta)
     c = np.array([[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
     for theta in np.linspace(-1.5, 1.5, 13):
-        q = np.array([[-np.cos(theta), -np.sin(theta)], [0.0, 0.0], [np.cos(theta), -np.sin(theta)]])
+        q = np.array(
+            [[-np.cos(theta), -np.sin(theta)], [0.0, 0.0], [np.cos(theta), -np.sin(theta)]]
+        )
         assert asap.triad_scales(q, c)[0] == pytest.approx(np.cos(theta), abs=1e-12)
 
 
@@ -290,7 +309,9 @@ def test_arap_hessian_matches_differences_of_the_gradient(r: Rest, seed):
     Hd = H.toarray()
     np.testing.assert_allclose(Hd, Hd.T, atol=1e-12)
     h = 1e-6 * (1.0 + np.abs(q).max())
-    fd = central_difference(lambda x: asap.arap_gradient(x.reshape(-1, 2), r.c, closed=r.closed), q.ravel(), h)
+    fd = central_difference(
+        lambda x: asap.arap_gradient(x.reshape(-1, 2), r.c, closed=r.closed), q.ravel(), h
+    )
     np.testing.assert_allclose(Hd, fd, atol=1e-5 * (1 + np.abs(Hd).max()))
 
 

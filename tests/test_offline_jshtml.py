@@ -14,13 +14,13 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from matplotlib.animation import FuncAnimation  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.animation import FuncAnimation
 
-import asap  # noqa: E402
-from asap import plots  # noqa: E402
+import asap
+from asap import plots
 
 FRAME = re.compile(r'frames\[(\d+)\] = "(data:image/png;base64,[^"]*)"')
 
@@ -39,7 +39,9 @@ class _Player(HTMLParser):
     def handle_starttag(self, tag, attrs):
         a = dict(attrs)
         if tag == "button":
-            self.buttons.append({"onclick": a.get("onclick"), "title": a.get("title"), "svg": 0, "i": 0})
+            self.buttons.append(
+                {"onclick": a.get("onclick"), "title": a.get("title"), "svg": 0, "i": 0}
+            )
             self._in_button = True
         elif tag == "input":
             self.inputs.append(a)
@@ -102,14 +104,20 @@ def test_same_frames_slider_and_buttons(anim):
     sliders = [i for i in p.inputs if i.get("type") == "range"]
     assert len(sliders) == 1 and "new Array(4)" in html  # the script sizes the slider to the frames
     assert sliders == [i for i in p_raw.inputs if i.get("type") == "range"]
-    assert [i.get("value") for i in p.inputs if i.get("type") == "radio"] == ["once", "loop", "reflect"]
+    assert [i.get("value") for i in p.inputs if i.get("type") == "radio"] == [
+        "once",
+        "loop",
+        "reflect",
+    ]
     # the nine buttons keep their order, titles and handlers; each shows one drawn icon
     assert len(p.buttons) == 9
-    assert [(b["onclick"], b["title"]) for b in p.buttons] == [(b["onclick"], b["title"]) for b in p_raw.buttons]
+    assert [(b["onclick"], b["title"]) for b in p.buttons] == [
+        (b["onclick"], b["title"]) for b in p_raw.buttons
+    ]
     assert all(b["svg"] == 1 and b["i"] == 0 for b in p.buttons)
     assert all(b["i"] == 1 for b in p_raw.buttons)
     # the player's script is untouched: everything but the head and the icons is the same
-    strip = lambda h: re.sub(r"<i [^>]*></i>|<svg.*?</svg>", "", h, flags=re.DOTALL)  # noqa: E731
+    strip = lambda h: re.sub(r"<i [^>]*></i>|<svg.*?</svg>", "", h, flags=re.DOTALL)
     assert strip(html).lstrip() == strip(raw[raw.index("<script") :])
 
 
@@ -125,7 +133,9 @@ def test_reverse_play_is_the_mirrored_play_icon(anim):
 def test_keyword_arguments_reach_to_jshtml():
     fig, ax = plt.subplots(figsize=(1, 1), dpi=20)
     (line,) = ax.plot([0, 1], [0, 0])
-    fresh = FuncAnimation(fig, lambda i: line.set_ydata([0, i]), frames=2)  # repeats: "loop" by default
+    fresh = FuncAnimation(
+        fig, lambda i: line.set_ydata([0, i]), frames=2
+    )  # repeats: "loop" by default
     html = plots.offline_jshtml(fresh, default_mode="once")
     plt.close(fig)
     checked = re.findall(r'value="(\w+)"[^>]*\n?\s*checked', html)

@@ -6,15 +6,15 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from matplotlib.animation import FuncAnimation  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.animation import FuncAnimation
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
 
-import asap  # noqa: E402
-from asap import plots  # noqa: E402
+import asap
+from asap import plots
 
 N = 12
 GRIPPED = [0, N - 1]
@@ -53,7 +53,9 @@ def pose_record():
     rest = asap.straight_rod(N, 1.0)
     pair, anchored, servoed = (N - 2, N - 1), [0, 1], [5, 6]
     plant = asap.ASAPRod(rest, [N - 2, N - 1] + anchored)
-    ctrl = asap.ShapeController(rest, servoed, grippers=[pair], anchored=anchored, feature="pose", gain=1.0)
+    ctrl = asap.ShapeController(
+        rest, servoed, grippers=[pair], anchored=anchored, feature="pose", gain=1.0
+    )
     return asap.simulate(ctrl, plant, [0.5, 0.05, 0.2], dt=0.1, steps=15, tol=1e-9)
 
 
@@ -115,7 +117,13 @@ def test_plot_shape_markers_and_target_angles():
     angles = np.array([0.0, np.pi / 2, -0.4])
     fig, ax = plt.subplots()
     out = plots.plot_shape(
-        ax, q, servoed=[2, 5, 8], targets=targets, target_angles=angles, gripped=[N - 1], anchored=[0, 1],
+        ax,
+        q,
+        servoed=[2, 5, 8],
+        targets=targets,
+        target_angles=angles,
+        gripped=[N - 1],
+        anchored=[0, 1],
         show_nodes=True,
     )
     assert out is ax
@@ -140,7 +148,9 @@ def test_plot_shape_markers_and_target_angles():
     for seg, p, a in zip(segs, targets, angles):
         np.testing.assert_allclose(seg.mean(axis=0), p, atol=1e-12)  # centred on its target
         d = seg[1] - seg[0]
-        assert abs(np.cos(a) * d[1] - np.sin(a) * d[0]) < 1e-12 * np.linalg.norm(d)  # along the angle
+        assert abs(np.cos(a) * d[1] - np.sin(a) * d[0]) < 1e-12 * np.linalg.norm(
+            d
+        )  # along the angle
 
 
 def test_plot_shape_pose_target_and_minimal_call():
@@ -184,7 +194,12 @@ def test_plot_snapshots_one_stage(two_stages):
     x0, x1 = panels[0].get_xlim()
     y0, y1 = panels[0].get_ylim()
     pts = np.concatenate([r1.shapes.reshape(-1, 2), r1.targets])
-    assert pts[:, 0].min() > x0 and pts[:, 0].max() < x1 and pts[:, 1].min() > y0 and pts[:, 1].max() < y1
+    assert (
+        pts[:, 0].min() > x0
+        and pts[:, 0].max() < x1
+        and pts[:, 1].min() > y0
+        and pts[:, 1].max() < y1
+    )
 
 
 def test_plot_snapshots_two_stages_per_stage_targets(two_stages):
@@ -196,7 +211,9 @@ def test_plot_snapshots_two_stages_per_stage_targets(two_stages):
     assert len(panels) == 6
     for k, ax in enumerate(panels):
         stage = k // 3  # three panels per stage, a row each
-        np.testing.assert_array_equal(by_gid(ax, "targets")[0].get_xydata(), [r1.targets, r2.targets][stage])
+        np.testing.assert_array_equal(
+            by_gid(ax, "targets")[0].get_xydata(), [r1.targets, r2.targets][stage]
+        )
         assert ax.get_title().startswith(f"stage {stage + 1}, t = ")
     # explicit indices into existing axes
     fig2, axs = plt.subplots(1, 2)
@@ -219,7 +236,9 @@ def test_plot_error_norm_and_per_point(two_stages):
     fig, ax = plt.subplots()
     assert plots.plot_error(ax, r1, log=True) is ax
     (line,) = [ln for ln in ax.lines if ln.get_gid() is None]
-    expected = np.linalg.norm(r1.shapes[:, [3, 8]].reshape(len(r1.t), -1) - r1.targets.ravel(), axis=1)
+    expected = np.linalg.norm(
+        r1.shapes[:, [3, 8]].reshape(len(r1.t), -1) - r1.targets.ravel(), axis=1
+    )
     np.testing.assert_allclose(line.get_ydata(), expected, rtol=1e-12)
     np.testing.assert_array_equal(line.get_xdata(), r1.t)
     (tol,) = by_gid(ax, "tol")
@@ -244,7 +263,9 @@ def test_plot_error_pose_feature_twin_axis(pose_record):
     np.testing.assert_allclose(twin.lines[0].get_ydata(), np.abs(pose_record.errors[:, 2]))
     pos = [ln for ln in ax.lines if ln.get_gid() is None]
     assert len(pos) == 1
-    np.testing.assert_allclose(pos[0].get_ydata(), np.hypot(pose_record.errors[:, 0], pose_record.errors[:, 1]))
+    np.testing.assert_allclose(
+        pos[0].get_ydata(), np.hypot(pose_record.errors[:, 0], pose_record.errors[:, 1])
+    )
     assert "beta" in twin.get_ylabel()
 
 
@@ -302,9 +323,7 @@ def test_animate_frames_and_html(two_stages, pose_record):
     np.testing.assert_array_equal(by_gid(ax, "rod")[0].get_xydata(), r1.shapes[-1])
     assert len(by_gid(ax, "targets")[0].get_xdata()) == 2
     # a pose target brings its angle segment
-    anim = plots.animate(
-        pose_record, frames=2
-    )
+    anim = plots.animate(pose_record, frames=2)
     anim.to_jshtml()
     ax = anim._fig.axes[0]
     assert len(by_gid(ax, "target_angles")[0].get_segments()) == 1

@@ -23,8 +23,12 @@ def test_table_html_has_one_cell_per_entry_escaped_and_aligned():
     html = t.to_html()
     assert html.count("<tr>") == 3 and html.count("<td") == 4 and html.count("<th ") == 2
     assert "a&lt;b" in html and "<caption>two rows</caption>" in html
-    assert html.count('text-align: right') == 3  # the header cell and two data cells
+    assert html.count("text-align: right") == 3  # the header cell and two data cells
     assert t._repr_html_() == html
-    assert str(t) == t.to_markdown() == markdown_table([["a<b", "1.5"], ["c", "2 %"]], ["name", "value"], "lr")
+    assert (
+        str(t)
+        == t.to_markdown()
+        == markdown_table([["a<b", "1.5"], ["c", "2 %"]], ["name", "value"], "lr")
+    )
     with pytest.raises(ValueError, match="one entry per column"):
         Table([["a"]], ["name", "value"])

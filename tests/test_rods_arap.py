@@ -14,7 +14,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import arc_points, dofs, polyline_points, ref_energies, ref_similarity_map, ring_points, rot
+from conftest import (
+    arc_points,
+    dofs,
+    polyline_points,
+    ref_energies,
+    ref_similarity_map,
+    ring_points,
+    rot,
+)
 from scipy.optimize import minimize
 
 import asap
@@ -51,7 +59,9 @@ def minimise_arap(c, held, positions, closed=False, x0=None):
     res = minimize(fun, res.x, jac=True, method="BFGS", options={"gtol": 1e-12, "maxiter": 20000})
     x = full(res.x)
     grad = np.abs(asap.arap_gradient(x, c, closed).ravel()[fd]).max()
-    assert grad < 1e-8, f"the reference minimisation did not converge (gradient {grad:.1e}): {res.message}"
+    assert grad < 1e-8, (
+        f"the reference minimisation did not converge (gradient {grad:.1e}): {res.message}"
+    )
     return x
 
 
@@ -98,7 +108,9 @@ def rigidly(points, theta, t, about=None):
 def curved_rest(kind: str, n: int) -> np.ndarray:
     if kind == "arc":
         return arc_points(n, 1.0, 1.3, 0.4, (0.2, -0.1))
-    rng = np.random.default_rng(n)  # a random polyline: turns up to 0.3 rad, lengths 0.5..1.5 (x 1/n)
+    rng = np.random.default_rng(
+        n
+    )  # a random polyline: turns up to 0.3 rad, lengths 0.5..1.5 (x 1/n)
     turns = rng.uniform(-0.3, 0.3, n - 2)
     lengths = rng.uniform(0.5, 1.5, n - 1) / n
     return polyline_points(turns, lengths, -0.7, (0.0, 0.3))
@@ -121,7 +133,9 @@ def grip_case(name: str, c: np.ndarray, rng):
         )
     elif name == "pair and anchor":
         held = [n - 2, n - 1, 0]  # one pose gripper, one anchored node left at rest
-        pos = np.vstack([rigidly(c[[n - 2, n - 1]], rng.uniform(-0.5, 0.5), rng.normal(0.0, 0.05, 2)), c[[0]]])
+        pos = np.vstack(
+            [rigidly(c[[n - 2, n - 1]], rng.uniform(-0.5, 0.5), rng.normal(0.0, 0.05, 2)), c[[0]]]
+        )
     elif name == "interior":
         held = [2, n // 2, n - 3]
         pos = c[held] + rng.normal(0.0, 0.04, (3, 2))
@@ -212,7 +226,9 @@ def test_scales_and_length_of_the_current_shape():
     # the polyline of chords of an arc of length 1 swept by 1.3 rad: (n - 1) 2 r sin(1.3 / (2 (n - 1)))
     r, m = 1.0 / 1.3, 16
     assert rod.rest_length() == pytest.approx(m * 2 * r * np.sin(1.3 / (2 * m)), rel=1e-12)
-    assert rod.rest_length() == pytest.approx(float(np.sum(np.linalg.norm(np.diff(c, axis=0), axis=1))))
+    assert rod.rest_length() == pytest.approx(
+        float(np.sum(np.linalg.norm(np.diff(c, axis=0), axis=1)))
+    )
 
 
 @pytest.mark.parametrize("theta", [0.3, -1.2, 2.8])
@@ -221,7 +237,12 @@ def test_rigid_motion_of_the_grip_moves_the_rest_shape_rigidly(theta, grip):
     closed = grip == "ring"
     n = 16
     c = ring_points(n, 0.4, 0.25, 9, (0.0, 0.0)) if closed else curved_rest("polyline", n)
-    held = {"two ends": [0, n - 1], "pose pairs": [0, 1, n - 2, n - 1], "interior": [3, 9], "ring": [0, 5, 11]}[grip]
+    held = {
+        "two ends": [0, n - 1],
+        "pose pairs": [0, 1, n - 2, n - 1],
+        "interior": [3, 9],
+        "ring": [0, 5, 11],
+    }[grip]
     t = np.array([0.35, -0.2])
     o = np.array([0.1, 0.05])
     expected = rigidly(c, theta, t, about=o)
@@ -248,7 +269,9 @@ def test_warm_started_steps_converge_in_few_iterations():
     iters, free = [], free_of(n, [0, n - 1])
     for k in range(120):
         # gripper velocities of about 0.1 m/s: first the ends approach (the rod bends), then they wander
-        v = np.array([[0.08, 0.03 * np.sin(k / 9)], [-0.08 + 0.1 * np.cos(k / 13), 0.06 * np.sin(k / 7)]])
+        v = np.array(
+            [[0.08, 0.03 * np.sin(k / 9)], [-0.08 + 0.1 * np.cos(k / 13), 0.06 * np.sin(k / 7)]]
+        )
         p = p + dt * v
         q = rod.equilibrium(p)
         assert rod.converged
@@ -345,7 +368,9 @@ def test_ring_equilibrium_is_a_minimiser(n):
     assert rod.converged
     free = free_of(n, held)
     assert np.abs(asap.arap_gradient(q, c, True)[free]).max() <= rod.tol
-    q_ref = minimise_arap(c, held, pos, closed=True, x0=asap.ASAPRod(c, held, closed=True).equilibrium(pos))
+    q_ref = minimise_arap(
+        c, held, pos, closed=True, x0=asap.ASAPRod(c, held, closed=True).equilibrium(pos)
+    )
     assert rod.energy() <= asap.arap_energy(q_ref, c, True) + 1e-13
     np.testing.assert_allclose(q, q_ref, atol=1e-6)
     assert np.linalg.eigvalsh(fd_hessian(q, c, free, closed=True)).min() > 0

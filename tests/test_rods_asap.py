@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import Rest, arc_points, minimised_equilibrium, open_rests, rests, ring_rests, rot, seeds
+from conftest import (
+    Rest,
+    arc_points,
+    minimised_equilibrium,
+    open_rests,
+    rests,
+    ring_rests,
+    rot,
+    seeds,
+)
 from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
@@ -17,7 +26,9 @@ def _held(n: int, seed: int) -> list[int]:
     return [int(v) for v in rng.choice(n, size=k, replace=False)]
 
 
-@settings(max_examples=12, phases=(Phase.explicit, Phase.reuse, Phase.generate))  # minimisations: do not shrink
+@settings(
+    max_examples=12, phases=(Phase.explicit, Phase.reuse, Phase.generate)
+)  # minimisations: do not shrink
 @given(r=open_rests(5, 12) | ring_rests(5, 12), seed=seeds)
 def test_equilibrium_minimises_the_asap_energy(r: Rest, seed):
     held = _held(r.n, seed)
@@ -33,7 +44,9 @@ def test_equilibrium_minimises_the_asap_energy(r: Rest, seed):
     grad = asap.asap_gradient(shape, r.c, r.closed)[free]
     assert np.abs(grad).max() < 1e-8 * (1 + size)
     # and the same shape as minimising eq. (1) numerically
-    np.testing.assert_allclose(shape, minimised_equilibrium(r.c, held, positions, r.closed), atol=1e-6 * (1 + size))
+    np.testing.assert_allclose(
+        shape, minimised_equilibrium(r.c, held, positions, r.closed), atol=1e-6 * (1 + size)
+    )
 
 
 @given(r=rests(4, 30), seed=seeds, theta=st.floats(-np.pi, np.pi), lam=st.floats(0.2, 5.0))
@@ -48,7 +61,9 @@ def test_similar_grip_gives_similar_rod(r: Rest, seed, theta, lam):
     np.testing.assert_allclose(plant.scales(), lam, rtol=1e-7)
     assert plant.length() == pytest.approx(lam * asap.rod_length(r.c, r.closed), rel=1e-8)
     # at rest the plant returns the rest shape itself
-    np.testing.assert_allclose(plant.equilibrium(r.c[held]), r.c, atol=1e-9 * (1 + np.abs(r.c).max()))
+    np.testing.assert_allclose(
+        plant.equilibrium(r.c[held]), r.c, atol=1e-9 * (1 + np.abs(r.c).max())
+    )
     np.testing.assert_allclose(plant.scales(), 1.0, atol=1e-8)
 
 
@@ -60,7 +75,9 @@ def test_equilibrium_is_linear_in_the_held_positions(r: Rest, seed):
     p1, p2 = rng.standard_normal((2, len(held), 2))
     a, b = rng.uniform(-2, 2, 2)
     combo = plant.equilibrium(a * p1 + b * p2)
-    np.testing.assert_allclose(combo, a * plant.equilibrium(p1) + b * plant.equilibrium(p2), atol=1e-9)
+    np.testing.assert_allclose(
+        combo, a * plant.equilibrium(p1) + b * plant.equilibrium(p2), atol=1e-9
+    )
 
 
 def test_state_scales_and_length_follow_the_last_equilibrium():
@@ -95,4 +112,6 @@ def test_ring_plant_pulled_apart():
     plant = asap.ASAPRod(c, [0, 4, 8], closed=True)
     pos = c[[0, 4, 8]] * [[1.4, 1.0], [1.0, 1.0], [1.4, 1.0]]
     shape = plant.equilibrium(pos)
-    np.testing.assert_allclose(shape, minimised_equilibrium(c, [0, 4, 8], pos, closed=True), atol=1e-6)
+    np.testing.assert_allclose(
+        shape, minimised_equilibrium(c, [0, 4, 8], pos, closed=True), atol=1e-6
+    )

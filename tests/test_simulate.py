@@ -98,11 +98,15 @@ def test_law_13_pose_feature_with_anchored_nodes_converges(seed):
     n = 24
     c = straight(n)
     anchored, pair, servoed = [0, 1], (n - 2, n - 1), [n // 2, n // 2 + 1]
-    ctrl = asap.ShapeController(c, servoed, grippers=[pair], anchored=anchored, feature="pose", gain=2.0)
+    ctrl = asap.ShapeController(
+        c, servoed, grippers=[pair], anchored=anchored, feature="pose", gain=2.0
+    )
     rng = np.random.default_rng(seed)
     pose = asap.gripper_pose(c[n - 2], c[n - 1]) + rng.uniform(-1, 1, 3) * [0.05, 0.1, 0.3]
     nodes = asap.gripped_nodes_from_pose(pose, ctrl.grip_lengths[0])
-    target, _ = reachable_target(c, [n - 2, n - 1] + anchored, np.vstack([nodes, c[anchored]]), servoed, pose=True)
+    target, _ = reachable_target(
+        c, [n - 2, n - 1] + anchored, np.vstack([nodes, c[anchored]]), servoed, pose=True
+    )
     plant = asap.ARAPRod(c, [n - 2, n - 1] + anchored)
     rec = asap.simulate(ctrl, plant, target, dt=0.05, steps=300, tol=1e-5)
     pos_err, ang_err = rec.point_errors()[-1]
@@ -116,12 +120,16 @@ def test_law_13_pose_feature_with_anchored_nodes_converges(seed):
     mid = 0.5 * (q[i] + q[j])
     beta = np.arctan2(q[j, 1] - q[i, 1], q[j, 0] - q[i, 0])
     assert pos_err == pytest.approx(np.linalg.norm(mid - target[:2]), abs=1e-15)
-    assert ang_err == pytest.approx(abs((beta - target[2] + np.pi) % (2 * np.pi) - np.pi), abs=1e-15)
+    assert ang_err == pytest.approx(
+        abs((beta - target[2] + np.pi) % (2 * np.pi) - np.pi), abs=1e-15
+    )
     for k in range(len(rec.shapes)):
         np.testing.assert_array_equal(rec.shapes[k][anchored], c[anchored])
         # the gripped nodes sit where the recorded gripper pose puts them
         np.testing.assert_allclose(
-            rec.shapes[k][list(pair)], asap.gripped_nodes_from_pose(rec.grippers[k, 0], ctrl.grip_lengths[0]), atol=1e-14
+            rec.shapes[k][list(pair)],
+            asap.gripped_nodes_from_pose(rec.grippers[k, 0], ctrl.grip_lengths[0]),
+            atol=1e-14,
         )
 
 
@@ -131,10 +139,16 @@ def test_law_13_two_pose_grippers_position_feature():
     pairs, servoed = [(0, 1), (n - 2, n - 1)], [8, 17]  # 6 gripper dofs, 4 features
     ctrl = asap.ShapeController(c, servoed, grippers=pairs)
     rng = np.random.default_rng(8)
-    poses = [asap.gripper_pose(c[i], c[j]) + rng.uniform(-1, 1, 3) * [0.04, 0.06, 0.25] for i, j in pairs]
-    nodes = np.vstack([asap.gripped_nodes_from_pose(p, l) for p, l in zip(poses, ctrl.grip_lengths)])
+    poses = [
+        asap.gripper_pose(c[i], c[j]) + rng.uniform(-1, 1, 3) * [0.04, 0.06, 0.25] for i, j in pairs
+    ]
+    nodes = np.vstack(
+        [asap.gripped_nodes_from_pose(p, l) for p, l in zip(poses, ctrl.grip_lengths)]
+    )
     target, _ = reachable_target(c, [0, 1, n - 2, n - 1], nodes, servoed)
-    rec = asap.simulate(ctrl, asap.ARAPRod(c, [0, 1, n - 2, n - 1]), target, dt=0.1, steps=300, tol=1e-4)
+    rec = asap.simulate(
+        ctrl, asap.ARAPRod(c, [0, 1, n - 2, n - 1]), target, dt=0.1, steps=300, tol=1e-4
+    )
     assert rec.converged
     assert rec.point_errors()[-1].max() < 1e-3
     assert rec.velocities.shape == (rec.steps, 2, 3)
@@ -157,11 +171,27 @@ def test_unreachable_target_ends_bounded():
     target = np.array([[-0.5, 0.1], [1.5, 0.1]])
     ctrl = asap.ShapeController(c, servoed, gripped=gripped)
     vmax, strain = 0.1, 0.01
-    rec = asap.simulate(ctrl, asap.ARAPRod(c, gripped), target, dt=0.05, steps=120, max_speed=vmax, max_strain=strain)
+    rec = asap.simulate(
+        ctrl,
+        asap.ARAPRod(c, gripped),
+        target,
+        dt=0.05,
+        steps=120,
+        max_speed=vmax,
+        max_strain=strain,
+    )
     assert not rec.converged
     assert rec.blocked and 0 < rec.steps < 120
     assert rec.errors.shape == (rec.steps + 1, 4) and rec.shapes.shape == (rec.steps + 1, n, 2)
-    for arr in (rec.shapes, rec.errors, rec.velocities, rec.grippers, rec.length, rec.s_min, rec.s_max):
+    for arr in (
+        rec.shapes,
+        rec.errors,
+        rec.velocities,
+        rec.grippers,
+        rec.length,
+        rec.s_min,
+        rec.s_max,
+    ):
         assert np.all(np.isfinite(arr))
     speeds = np.linalg.norm(rec.velocities, axis=2)
     assert speeds.max() <= vmax * (1 + 1e-12)
@@ -185,7 +215,9 @@ def test_record_is_consistent_and_point_errors_are_eq_17():
     gripped, servoed = [0, n - 1], [5, 11, 16]  # under-actuated: 6 features, 4 gripper dofs
     ctrl = asap.ShapeController(c, servoed, gripped=gripped)
     target = c[servoed] + [[0.02, 0.08], [0.0, 0.1], [-0.02, 0.07]]
-    rec = asap.simulate(ctrl, asap.ARAPRod(c, gripped), target, dt=dt, steps=60, tol=1e-9, max_speed=0.5)
+    rec = asap.simulate(
+        ctrl, asap.ARAPRod(c, gripped), target, dt=dt, steps=60, tol=1e-9, max_speed=0.5
+    )
     K = rec.steps
     assert K == 60 and not rec.converged and not rec.blocked
     assert rec.t.shape == (K + 1,)
@@ -248,7 +280,9 @@ def test_initial_shape_on_the_other_buckling_branch_is_kept():
     mirrored = buckled * [1.0, -1.0]  # the other buckle: an equilibrium as well
     assert np.abs(asap.arap_gradient(mirrored, c)[1:-1]).max() < 1e-10
     ctrl = asap.ShapeController(c, servoed, gripped=gripped)
-    rec = asap.simulate(ctrl, asap.ARAPRod(c, gripped), mirrored[servoed], steps=3, initial=mirrored)
+    rec = asap.simulate(
+        ctrl, asap.ARAPRod(c, gripped), mirrored[servoed], steps=3, initial=mirrored
+    )
     np.testing.assert_allclose(rec.shapes[0], mirrored, atol=1e-8)
 
 
@@ -258,7 +292,9 @@ def test_runs_without_a_control_step(case):
     c = straight(n)
     ctrl = asap.ShapeController(c, [4, 7], gripped=[0, n - 1])
     target = c[[4, 7]] + (0.1 if case == "steps=0" else 0.0)
-    rec = asap.simulate(ctrl, asap.ARAPRod(c, [0, n - 1]), target, steps=0 if case == "steps=0" else 10)
+    rec = asap.simulate(
+        ctrl, asap.ARAPRod(c, [0, n - 1]), target, steps=0 if case == "steps=0" else 10
+    )
     assert rec.steps == 0
     assert rec.velocities.shape == (0, 2, 2)
     assert rec.shapes.shape == (1, n, 2)
@@ -327,7 +363,9 @@ def test_ring_on_the_asap_plant_decays_geometrically():
     gripped, servoed = [0, n // 2], [n // 4, (3 * n) // 4]
     ctrl = asap.ShapeController(c, servoed, gripped=gripped, closed=True)
     target = c[servoed] + [[0.03, -0.02], [-0.01, 0.04]]
-    rec = asap.simulate(ctrl, asap.ASAPRod(c, gripped, closed=True), target, dt=dt, steps=500, tol=tol)
+    rec = asap.simulate(
+        ctrl, asap.ASAPRod(c, gripped, closed=True), target, dt=dt, steps=500, tol=tol
+    )
     assert rec.converged
     np.testing.assert_allclose(rec.errors[1:], (1 - dt) * rec.errors[:-1], atol=1e-12)
 
@@ -339,8 +377,12 @@ def test_ring_plant_with_ring_controller():
     pairs, servoed = [(0, 1), (n // 2, n // 2 + 1)], [n // 4]
     ctrl = asap.ShapeController(c, servoed, grippers=pairs, closed=True)
     rng = np.random.default_rng(2)
-    poses = [asap.gripper_pose(c[i], c[j]) + rng.uniform(-1, 1, 3) * [0.03, 0.03, 0.2] for i, j in pairs]
-    nodes = np.vstack([asap.gripped_nodes_from_pose(p, l) for p, l in zip(poses, ctrl.grip_lengths)])
+    poses = [
+        asap.gripper_pose(c[i], c[j]) + rng.uniform(-1, 1, 3) * [0.03, 0.03, 0.2] for i, j in pairs
+    ]
+    nodes = np.vstack(
+        [asap.gripped_nodes_from_pose(p, l) for p, l in zip(poses, ctrl.grip_lengths)]
+    )
     target, _ = reachable_target(c, ctrl.gripped, nodes, servoed, closed=True)
     plant = asap.ARAPRod(c, ctrl.gripped, closed=True)
     rec = asap.simulate(ctrl, plant, target, dt=0.1, steps=300, tol=1e-4)
@@ -350,4 +392,6 @@ def test_ring_plant_with_ring_controller():
     lengths = [asap.rod_length(q, closed=True) for q in rec.shapes]
     np.testing.assert_allclose(rec.length, lengths, rtol=1e-13)  # the closing segment counts
     q = rec.shapes[-1]
-    assert rec.length[-1] == pytest.approx(asap.rod_length(q) + np.linalg.norm(q[0] - q[-1]), rel=1e-13)
+    assert rec.length[-1] == pytest.approx(
+        asap.rod_length(q) + np.linalg.norm(q[0] - q[-1]), rel=1e-13
+    )

@@ -145,7 +145,9 @@ def test_bending_of_a_uniform_arc_is_its_turning_angle():
         phi = np.linspace(0.0, theta, n)
         arc = (L / theta) * np.column_stack([np.sin(phi), 1.0 - np.cos(phi)])
         assert T.bending(arc, L) == pytest.approx(theta, rel=2e-3)
-    assert T.bending(asap.straight_rod(n, L, angle=0.3, origin=(1.0, 2.0)), L) == pytest.approx(0.0, abs=1e-7)
+    assert T.bending(asap.straight_rod(n, L, angle=0.3, origin=(1.0, 2.0)), L) == pytest.approx(
+        0.0, abs=1e-7
+    )
 
 
 def test_features_by_hand():
@@ -169,6 +171,7 @@ def test_refit_of_experiment_1_from_a_straight_rod():
     assert T.mismatch(e, geo).max() < 1e-3
     m = T.mismatch(e, geo, "target")
     assert m[0] < 1e-3 and m[1] < 0.01
+
     # ... and it is the stored one: the stored data come from this code. The 60-evaluation
     # fit stops in a flat valley of the cost, at a point round-off moves (up to 3e-3 between
     # BLAS kernels), hence 1 cm / 0.01 rad
@@ -229,7 +232,9 @@ def test_arap_jacobian_matches_the_plants_implicit_derivative():
     e, geo = T.experiment(7), T.GEOMETRIES[7]
     plant = geo.plant()
     q = geo.shape(plant=plant)
-    Jq = plant.equilibrium_jacobian()  # (2n, 8): columns x, y of the gripped pair, then the anchored pair
+    Jq = (
+        plant.equilibrium_jacobian()
+    )  # (2n, 8): columns x, y of the gripped pair, then the anchored pair
     assert plant.constrained == [*geo.gripper, *geo.anchored]
     Jgp = asap.gripper_jacobian(geo.grip[2], geo.segment)
     nodes, W = asap.rod_points(geo.servoed, geo.n)  # the points between nodes: W @ q[nodes]
@@ -245,10 +250,17 @@ def test_candidate_servoed_by_brute_force():
     # 1.3 times that distance
     e = T.experiment(4)
     seg = 0.87 / 49
-    d = max(np.linalg.norm(np.diff(e.initial_array, axis=0)), np.linalg.norm(np.diff(e.target_array, axis=0)))
+    d = max(
+        np.linalg.norm(np.diff(e.initial_array, axis=0)),
+        np.linalg.norm(np.diff(e.target_array, axis=0)),
+    )
     lo, hi = 1 + T.MARGIN, 48 - T.MARGIN
-    expected = {(i, j) for i in range(lo, hi + 1) for j in range(i + 1, hi + 1)
-                if (j - i) * seg * 1.005 >= d and (j - i) * seg <= 1.3 * d}
+    expected = {
+        (i, j)
+        for i in range(lo, hi + 1)
+        for j in range(i + 1, hi + 1)
+        if (j - i) * seg * 1.005 >= d and (j - i) * seg <= 1.3 * d
+    }
     got = T.candidate_servoed(e, 0.87)
     assert len(got) == len(set(got)) and set(got) == expected
     pose = T.candidate_servoed(T.experiment(1), 0.87)
@@ -259,13 +271,18 @@ def test_is_robust_detects_a_jump_between_mirror_equilibria():
     # a fit of experiment 7 that ended with the target gripper pose parallel to the clamp
     # (beta_g = phi): on either side of it the equilibrium solved from rest is a different
     # branch, and the target mismatch jumps by many centimetres
-    from dataclasses import replace
 
     e = T.experiment(7)
     phi = 2.0042414713102885
-    geo = T.Geometry(0.87, "first", base=(-0.048886, 0.276558), base_angle=phi,
-                     grip=(0.069575, 1.128372, 1.111463), servoed=(14, 22, 29),
-                     target_grip=(-0.092808, 1.018824, phi))
+    geo = T.Geometry(
+        0.87,
+        "first",
+        base=(-0.048886, 0.276558),
+        base_angle=phi,
+        grip=(0.069575, 1.128372, 1.111463),
+        servoed=(14, 22, 29),
+        target_grip=(-0.092808, 1.018824, phi),
+    )
     below = T.mismatch(e, replace(geo, target_grip=(-0.092808, 1.018824, phi - 1e-3)), "target")
     above = T.mismatch(e, replace(geo, target_grip=(-0.092808, 1.018824, phi + 1e-3)), "target")
     assert np.abs(above - below).max() > 0.1
@@ -282,7 +299,9 @@ def test_features_and_controller_for_points_between_nodes():
     ctrl = geo.controller("position")
     nodes, W = asap.rod_points(geo.servoed, geo.n)
     assert ctrl.servoed == nodes and np.array_equal(ctrl.weights, W)
-    np.testing.assert_allclose(ctrl.error(q[nodes], e.target_vector), (f - e.target_array).ravel(), atol=1e-15)
+    np.testing.assert_allclose(
+        ctrl.error(q[nodes], e.target_vector), (f - e.target_array).ravel(), atol=1e-15
+    )
     with pytest.raises(ValueError, match="pose"):
         geo.controller("pose")
     # integral indices keep the plain node controller

@@ -27,11 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import shutil
-import subprocess
-import tempfile
 import threading
 from functools import partial
 from html.parser import HTMLParser
@@ -40,10 +36,11 @@ from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
 import pytest
+from built_book import HTML, ROOT, dump_dom
+from built_book import chromium as _chromium
+from built_book import require_build as _require_build
 
-from built_book import HTML, ROOT, chromium as _chromium, dump_dom, require_build as _require_build  # noqa: E402
 VENDOR = ROOT / "book" / "_vendor"
-
 
 
 #: a page that must exist and hold sliders (ipywidgets.interactive)
@@ -58,17 +55,15 @@ SLIDER_MODELS = {"IntSliderModel", "FloatSliderModel"}
 OFFLINE = "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE localhost"
 
 
-
-
-
-
 def _widget_pages() -> list[str]:
     """Built pages that embed widget state, plus the required ones (known at collection)."""
     found = set(REQUIRED_PAGES)
     if HTML.is_dir():
         for page in HTML.rglob("*.html"):
             rel = page.relative_to(HTML).as_posix()
-            if not rel.startswith(("_", ".")) and STATE_TYPE in page.read_text(encoding="utf-8", errors="replace"):
+            if not rel.startswith(("_", ".")) and STATE_TYPE in page.read_text(
+                encoding="utf-8", errors="replace"
+            ):
                 found.add(rel)
     return sorted(found)
 
@@ -96,7 +91,11 @@ class _Page(HTMLParser):
         if tag in ("script", "img", "iframe", "source", "embed") and a.get("src"):
             self.loads.append(a["src"])
         rel = set((a.get("rel") or "").lower().split())
-        if tag == "link" and a.get("href") and rel & {"stylesheet", "preload", "modulepreload", "icon"}:
+        if (
+            tag == "link"
+            and a.get("href")
+            and rel & {"stylesheet", "preload", "modulepreload", "icon"}
+        ):
             self.loads.append(a["href"])
         classes = set((a.get("class") or "").split())
         self.classes.append(classes)
@@ -129,7 +128,9 @@ def _parse(html: str) -> _Page:
 def _state(rel: str) -> dict:
     """The widget models saved in a built page: model id -> {model_name, state}."""
     page = _parse((HTML / rel).read_text(encoding="utf-8"))
-    assert len(page.state_json) == 1, f"{rel}: expected one widget-state script, found {len(page.state_json)}"
+    assert len(page.state_json) == 1, (
+        f"{rel}: expected one widget-state script, found {len(page.state_json)}"
+    )
     return json.loads(page.state_json[0])["state"]
 
 
@@ -166,7 +167,9 @@ def _check_widgets_drawn(rel: str, dom_html: str) -> None:
     state = _state(rel)
     sliders = [m["state"] for m in state.values() if m["model_name"] in SLIDER_MODELS]
     dom = _parse(dom_html)
-    assert dom.count("jupyter-widgets") > 0, f"{rel}: no widget was drawn (did the widget scripts load?)"
+    assert dom.count("jupyter-widgets") > 0, (
+        f"{rel}: no widget was drawn (did the widget scripts load?)"
+    )
     assert dom.count("jupyter-widgets-error-widget") == 0, f"{rel}: a widget failed to render"
     assert dom.count("widget-slider") >= len(sliders), (
         f"{rel}: {len(sliders)} sliders in the saved state, {dom.count('widget-slider')} drawn"
@@ -194,16 +197,22 @@ def _check_widgets_drawn(rel: str, dom_html: str) -> None:
 
 def test_vendored_files_match_their_checksums():
     sums = _sums()
-    assert {"requirejs-2.3.6/require.js", "jupyter-widgets-html-manager-1.0.6/embed-amd.js"} <= set(sums)
+    assert {"requirejs-2.3.6/require.js", "jupyter-widgets-html-manager-1.0.6/embed-amd.js"} <= set(
+        sums
+    )
     for name, digest in sums.items():
         assert _sha256(VENDOR / name) == digest, f"book/_vendor/{name} differs from its pinned copy"
     files = [p for p in VENDOR.rglob("*") if p.is_file()]
     for p in files:
         rel = p.relative_to(VENDOR).as_posix()
-        assert rel in sums or rel in {"SHA256SUMS", "README.md", ".gitattributes"}, f"{rel} has no checksum"
+        assert rel in sums or rel in {"SHA256SUMS", "README.md", ".gitattributes"}, (
+            f"{rel} has no checksum"
+        )
     # every vendored folder carries its licence
     for folder in {name.split("/")[0] for name in sums}:
-        assert list((VENDOR / folder).glob("LICENSE*")), f"book/_vendor/{folder} has no LICENSE file"
+        assert list((VENDOR / folder).glob("LICENSE*")), (
+            f"book/_vendor/{folder} has no LICENSE file"
+        )
     total = sum(p.stat().st_size for p in files)
     assert total < 5e6, f"the vendored files take {total / 1e6:.2f} MB"
 
@@ -212,7 +221,9 @@ def test_the_copies_in_the_build_are_the_vendored_files():
     _require_build(*REQUIRED_PAGES)
     target = HTML / WIDGETS_DIR
     for script in SCRIPTS:
-        assert (target / script).is_file(), f"{target / script} is missing: the widgets_offline extension did not run"
+        assert (target / script).is_file(), (
+            f"{target / script} is missing: the widgets_offline extension did not run"
+        )
     sums = _sums()
     for name in ("requirejs-2.3.6/require.js", "jupyter-widgets-html-manager-1.0.6/embed-amd.js"):
         copy = target / name.split("/")[-1]
@@ -232,17 +243,27 @@ def test_widget_pages_load_the_local_scripts(rel):
     page = HTML / rel
     parsed = _parse(page.read_text(encoding="utf-8"))
     assert len(parsed.state_json) == 1, f"{rel} has no widget state"
-    widget_scripts = [s for s in parsed.scripts if WIDGETS_DIR in s["src"] or "require" in s["src"]
-                      or "jupyter-widgets" in s["src"] or "embed" in s["src"]]
+    widget_scripts = [
+        s
+        for s in parsed.scripts
+        if WIDGETS_DIR in s["src"]
+        or "require" in s["src"]
+        or "jupyter-widgets" in s["src"]
+        or "embed" in s["src"]
+    ]
     names = [urlsplit(s["src"]).path.rsplit("/", 1)[-1] for s in widget_scripts]
     assert names == list(SCRIPTS), f"{rel}: widget scripts {[s['src'] for s in widget_scripts]}"
     for s in widget_scripts:
         assert not _is_remote(s["src"]), f"{rel} loads {s['src']} from the network"
         target = (page.parent / unquote(urlsplit(s["src"]).path)).resolve()
-        assert target.parent == (HTML / WIDGETS_DIR).resolve() and target.is_file(), f"{rel}: {s['src']} -> {target}"
+        assert target.parent == (HTML / WIDGETS_DIR).resolve() and target.is_file(), (
+            f"{rel}: {s['src']} -> {target}"
+        )
     cdn = widget_scripts[-1].get("data-jupyter-widgets-cdn")
     assert cdn is not None and not _is_remote(cdn), f"{rel}: data-jupyter-widgets-cdn is {cdn!r}"
-    assert (page.parent / cdn).resolve() == (HTML / WIDGETS_DIR).resolve(), f"{rel}: CDN attribute {cdn!r}"
+    assert (page.parent / cdn).resolve() == (HTML / WIDGETS_DIR).resolve(), (
+        f"{rel}: CDN attribute {cdn!r}"
+    )
 
 
 def test_the_explore_page_saves_its_sliders():
@@ -252,8 +273,12 @@ def test_the_explore_page_saves_its_sliders():
     # n, gain, two servoed nodes and four target coordinates; the gripper switch; the plot
     assert sum(n in SLIDER_MODELS for n in names) >= 8
     assert "ToggleButtonsModel" in names and "OutputModel" in names
-    outputs = [m["state"].get("outputs", []) for m in state.values() if m["model_name"] == "OutputModel"]
-    assert any("image/png" in o.get("data", {}) for out in outputs for o in out), "the plot of the default run is not saved"
+    outputs = [
+        m["state"].get("outputs", []) for m in state.values() if m["model_name"] == "OutputModel"
+    ]
+    assert any("image/png" in o.get("data", {}) for out in outputs for o in out), (
+        "the plot of the default run is not saved"
+    )
 
 
 # --------------------------------------------------------------- browser checks
@@ -297,11 +322,17 @@ def test_every_widget_file_the_browser_asks_for_is_in_the_book():
     _check_widgets_drawn(rel, dom)
     asked = {path: code for path, code in requests}
     for script in SCRIPTS:
-        assert asked.get(f"/{WIDGETS_DIR}/{script}") == 200, f"{script} was not loaded: {sorted(asked)}"
+        assert asked.get(f"/{WIDGETS_DIR}/{script}") == 200, (
+            f"{script} was not loaded: {sorted(asked)}"
+        )
     missing = {p: c for p, c in asked.items() if c != 200 and p != "/favicon.ico"}
     assert not missing, f"the page asked for files the book does not have: {missing}"
     # the icons of the gripper switch use the bundle's fonts, which must come from _widgets/
-    fonts = [p for p in asked if p.endswith((".woff2", ".woff", ".ttf", ".eot", ".svg")) and "jupyter-widgets" in p]
+    fonts = [
+        p
+        for p in asked
+        if p.endswith((".woff2", ".woff", ".ttf", ".eot", ".svg")) and "jupyter-widgets" in p
+    ]
     assert not fonts, f"fonts requested outside {WIDGETS_DIR}/: {fonts}"
     assert any(p.startswith(f"/{WIDGETS_DIR}/") and p.endswith(".woff2") for p in asked), (
         "the widget icons' font was not loaded from _widgets/"

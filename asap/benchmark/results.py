@@ -51,7 +51,11 @@ def summarise(results: list[dict]) -> list[dict]:
     rows = []
     keys = sorted({(r["plant"], r["controller"], r["condition"]) for r in results})
     for plant, ctrl, cond in keys:
-        sel = [r for r in results if (r["plant"], r["controller"], r["condition"]) == (plant, ctrl, cond)]
+        sel = [
+            r
+            for r in results
+            if (r["plant"], r["controller"], r["condition"]) == (plant, ctrl, cond)
+        ]
         ok = [r for r in sel if r["success"]]
         rows.append(
             {
@@ -70,7 +74,12 @@ def summarise(results: list[dict]) -> list[dict]:
 
 
 def results_payload(
-    settings: Settings, sweeps: dict, chosen: dict, results: list[dict], wall_time_s: float, sweep_tasks: int
+    settings: Settings,
+    sweeps: dict,
+    chosen: dict,
+    results: list[dict],
+    wall_time_s: float,
+    sweep_tasks: int,
 ) -> dict:
     """The JSON object of a results file: settings, tuning grids and sweeps, every run, the headline."""
     return {
@@ -78,10 +87,18 @@ def results_payload(
         "success_tol": settings.loop.tol,
         "conditions": CONDITIONS,
         "controllers": list(CONTROLLERS),
-        "sweep_setup": {"tasks": sweep_tasks, "k_values": list(K_VALUES), "alpha_values": list(ALPHA_VALUES)},
+        "sweep_setup": {
+            "tasks": sweep_tasks,
+            "k_values": list(K_VALUES),
+            "alpha_values": list(ALPHA_VALUES),
+        },
         "sweeps": sweeps,
         "chosen": chosen,
-        "machine": {"python": platform.python_version(), "numpy": np.__version__, "cpus": os.cpu_count()},
+        "machine": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "cpus": os.cpu_count(),
+        },
         "wall_time_s": wall_time_s,
         "results": results,
         "table": summarise(results),
@@ -107,7 +124,9 @@ def _check_payload(payload: object, path: str) -> None:
     for i, r in enumerate(payload["results"]):
         if not isinstance(r, dict) or set(r) != set(_RESULT_FIELDS):
             got = sorted(r) if isinstance(r, dict) else type(r).__name__
-            raise ValueError(f"{path}: run {i} must have the keys {sorted(_RESULT_FIELDS)}, got {got}")
+            raise ValueError(
+                f"{path}: run {i} must have the keys {sorted(_RESULT_FIELDS)}, got {got}"
+            )
         for key in ("success",):
             if not isinstance(r[key], bool):
                 raise ValueError(f"{path}: run {i} has a non-boolean {key!r}")
@@ -202,7 +221,13 @@ def missing_runs(
     for r in results:
         key = (r["plant"], r["task"], r["controller"], r["condition"])
         counts[key] = counts.get(key, 0) + 1
-    expected = [(p, t.id, c, cond) for p, ts in tasks.items() for t in ts for c in controllers for cond in conditions]
+    expected = [
+        (p, t.id, c, cond)
+        for p, ts in tasks.items()
+        for t in ts
+        for c in controllers
+        for cond in conditions
+    ]
     missing = [k for k in expected if k not in counts]
     duplicated = sorted(k for k, v in counts.items() if v > 1)
     unexpected = set(counts) - set(expected)
@@ -219,7 +244,9 @@ def with_task_fields(results: Iterable[dict], tasks: dict[str, list[Task]]) -> l
     return out
 
 
-def pick_reruns(results: Sequence[dict], count: int, seed: int = 0, max_steps: int = 60) -> list[dict]:
+def pick_reruns(
+    results: Sequence[dict], count: int, seed: int = 0, max_steps: int = 60
+) -> list[dict]:
     """A seeded choice of ``count`` cheap runs (at most ``max_steps`` steps) spread over plants,
     controllers and conditions.
 
@@ -229,7 +256,9 @@ def pick_reruns(results: Sequence[dict], count: int, seed: int = 0, max_steps: i
     every value has been picked once, and then starts another round.
     """
     rng = np.random.default_rng(seed)
-    groups = grouped([r for r in results if r["steps"] <= max_steps], ("plant", "controller", "condition"))
+    groups = grouped(
+        [r for r in results if r["steps"] <= max_steps], ("plant", "controller", "condition")
+    )
     keys = list(groups)
     rank = dict(zip(keys, rng.permutation(len(keys))))
     values = [{k[i] for k in keys} for i in range(3)]
@@ -270,6 +299,6 @@ def headline_table(
                 cells.append(f"{100 * success_rate(sel):.0f} % ({med})" if sel else "–")
             cells.append(str(len(select(results, plant=p, controller=c, condition=conditions[0]))))
             rows.append(cells)
-    return Table(rows, ["plant", "controller", *conditions, "tasks"], "ll" + "r" * (len(conditions) + 1))
-
-
+    return Table(
+        rows, ["plant", "controller", *conditions, "tasks"], "ll" + "r" * (len(conditions) + 1)
+    )

@@ -29,7 +29,11 @@ __all__ = [
 ]
 
 #: The sensing conditions: overrides of the loop's settings.
-CONDITIONS = {"clean": dict(noise=0.0, delay=0), "noise": dict(noise=1e-3, delay=0), "delay": dict(noise=0.0, delay=3)}
+CONDITIONS = {
+    "clean": dict(noise=0.0, delay=0),
+    "noise": dict(noise=1e-3, delay=0),
+    "delay": dict(noise=0.0, delay=3),
+}
 #: Grid of the diminishing-rigidity decay k [1/m] tried on the tuning tasks.
 K_VALUES = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0)
 #: Grid of the Broyden rate alpha tried on the tuning tasks.
@@ -94,7 +98,9 @@ def run_one(
     rest = task.rest(settings)
     rig = task.rig
     plant = make_plant(task.plant, rest, rig, settings)
-    ctrl = make_controller(controller, rest, task.servoed, rig, gain=settings.gain, plant=plant, **params)
+    ctrl = make_controller(
+        controller, rest, task.servoed, rig, gain=settings.gain, plant=plant, **params
+    )
     loop = settings.loop.replace(
         seed=(seed, task.id, sorted(CONDITIONS).index(condition)), **CONDITIONS[condition]
     )
@@ -125,7 +131,12 @@ def run_one(
 
 
 def replay(
-    task: Task, controller: str, condition: str, settings: Settings = SETTINGS, params: dict | None = None, seed: int = 0
+    task: Task,
+    controller: str,
+    condition: str,
+    settings: Settings = SETTINGS,
+    params: dict | None = None,
+    seed: int = 0,
 ) -> tuple[Result, Record]:
     """``(Result, Record)``: :func:`run_one` exactly as the benchmark runs it, plus the full
     :class:`asap.Record` of that run (the one :func:`run_one` itself produced)."""

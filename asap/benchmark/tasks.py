@@ -147,10 +147,14 @@ def _task_from_dict(d: object, where: str) -> Task:
     missing = sorted(set(_TASK_TYPES) - set(d))
     extra = sorted(set(d) - set(_TASK_TYPES))
     if missing or extra:
-        raise ValueError(f"{where}: a task has the keys {sorted(_TASK_TYPES)}; missing {missing}, unknown {extra}")
+        raise ValueError(
+            f"{where}: a task has the keys {sorted(_TASK_TYPES)}; missing {missing}, unknown {extra}"
+        )
     for key, typ in _TASK_TYPES.items():
         if not isinstance(d[key], typ) or isinstance(d[key], bool):
-            raise ValueError(f"{where}: task key {key!r} has the wrong type ({type(d[key]).__name__})")
+            raise ValueError(
+                f"{where}: task key {key!r} has the wrong type ({type(d[key]).__name__})"
+            )
     if d["plant"] not in PLANTS or d["family"] not in ("ends", "pose"):
         raise ValueError(f"{where}: unknown plant {d['plant']!r} or family {d['family']!r}")
     return Task(**d)
@@ -165,7 +169,9 @@ def make_plant(kind: str, rest: NDArray[np.float64], constrained, settings: Sett
     raise ValueError(f"unknown plant {kind!r}: use 'arap' or 'elastic'")
 
 
-def drive(plant, task: Task, start: NDArray[np.float64], goal: NDArray[np.float64], moves: int, lengths) -> NDArray[np.float64]:
+def drive(
+    plant, task: Task, start: NDArray[np.float64], goal: NDArray[np.float64], moves: int, lengths
+) -> NDArray[np.float64]:
     """Move the plant's grippers along a straight line in gripper space; return the final shape."""
     rig = task.rig
     anchors = plant.shape[list(rig.anchored)]
@@ -175,7 +181,9 @@ def drive(plant, task: Task, start: NDArray[np.float64], goal: NDArray[np.float6
     return q
 
 
-def generate_tasks(count: int, plant: str, seed: int = 0, settings: Settings = SETTINGS) -> list[Task]:
+def generate_tasks(
+    count: int, plant: str, seed: int = 0, settings: Settings = SETTINGS
+) -> list[Task]:
     """``count`` reachable tasks for one plant, from a fixed seed.
 
     Each task: a family (half "ends": position grippers at nodes 0 and n-1;
@@ -221,7 +229,9 @@ def generate_tasks(count: int, plant: str, seed: int = 0, settings: Settings = S
         servoed = sorted(int(i) for i in rng.choice(pool, size=k, replace=False))
         if min(np.diff(servoed), default=99) < 3:
             continue
-        task = Task(len(tasks), plant, family, curvature, servoed, gripped, grippers, anchored, [], [])
+        task = Task(
+            len(tasks), plant, family, curvature, servoed, gripped, grippers, anchored, [], []
+        )
         rest = task.rest(settings)
         rig = task.rig
         p = make_plant(plant, rest, rig, settings)

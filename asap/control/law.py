@@ -61,14 +61,20 @@ class JacobianSource(Protocol):
 
 def _gain_matrix(gain: object, size: int, what: str) -> NDArray[np.float64]:
     if isinstance(gain, (str, bytes)) or gain is None:
-        raise ValueError(f"the gain must be a positive number or a {size}x{size} matrix, got {gain!r}")
+        raise ValueError(
+            f"the gain must be a positive number or a {size}x{size} matrix, got {gain!r}"
+        )
     g = as_array(gain, "the gain") if np.ndim(gain) else None
     if g is None:
         try:
             k = float(gain)  # type: ignore[arg-type]
         except (TypeError, ValueError) as exc:
             raise ValueError(f"the gain must be a positive finite number, got {gain!r}") from exc
-        if isinstance(gain, (bool, np.bool_, complex, np.complexfloating)) or not np.isfinite(k) or k <= 0:
+        if (
+            isinstance(gain, (bool, np.bool_, complex, np.complexfloating))
+            or not np.isfinite(k)
+            or k <= 0
+        ):
             raise ValueError(f"the gain must be a positive finite number, got {gain!r}")
         return k * np.eye(size)
     if g.ndim == 1 and g.shape == (size,):
@@ -184,9 +190,11 @@ class ShapeController:
             )
         self._source = source
         self._kpinv: NDArray[np.float64] | None = None
-        self._step = OfflineStep.build(source, self._feature, self._gain) if isinstance(
-            self._feature, Positions
-        ) else None
+        self._step = (
+            OfflineStep.build(source, self._feature, self._gain)
+            if isinstance(self._feature, Positions)
+            else None
+        )
 
     # -- what it is ------------------------------------------------------------------
     @property
@@ -274,7 +282,9 @@ class ShapeController:
         return self._feature.size
 
     # -- what it computes --------------------------------------------------------------
-    def _servoed_positions(self, q_s: object, name: str = "servoed positions q_s") -> NDArray[np.float64]:
+    def _servoed_positions(
+        self, q_s: object, name: str = "servoed positions q_s"
+    ) -> NDArray[np.float64]:
         # fast path for the common, valid input; as_points explains anything else
         if type(q_s) is _ND and q_s.shape == (len(self._servoed), 2) and q_s.dtype == float:
             if np.isfinite(q_s).all():
@@ -318,7 +328,9 @@ class ShapeController:
             raise ValueError("gripper poses only apply to pose grippers (law (13))")
         return gripper_poses_jacobian(self._state(gripper_poses), self._grip_lengths)
 
-    def jacobian(self, gripper_poses: ArrayLike | None = None, q_s: ArrayLike | None = None) -> NDArray[np.float64]:
+    def jacobian(
+        self, gripper_poses: ArrayLike | None = None, q_s: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
         """The Jacobian the law inverts: the source's (J_sg for law (11), J_sp = J_sg J_gp for
         law (13)), premultiplied by the feature's Jacobian (``W kron I_2``, or the pose
         feature's at ``q_s``)."""
@@ -364,7 +376,9 @@ class ShapeController:
         e = self.error(q_s, q_sd)
         if self._source.constant and isinstance(self._feature, (Positions, Points)):
             if self._kpinv is None:
-                self._kpinv = -self._gain @ np.linalg.pinv(self.jacobian())  # law (11)'s constant matrix
+                self._kpinv = -self._gain @ np.linalg.pinv(
+                    self.jacobian()
+                )  # law (11)'s constant matrix
             v = self._kpinv @ e
         elif isinstance(self._feature, Positions) and hasattr(self._source, "solve"):
             v = -self._gain @ self._source.solve(e, self._state(gripper_poses))
@@ -399,7 +413,9 @@ def _rig_from(rig, gripped, grippers, anchored, closed) -> Rig:
     if not isinstance(rig, Rig):
         raise ValueError(f"rig must be an asap.Rig, got {type(rig).__name__}")
     if gripped is not None or grippers is not None or len(list(anchored)):
-        raise ValueError("give the grasp either as rig= or as gripped=/grippers=/anchored=, not both")
+        raise ValueError(
+            "give the grasp either as rig= or as gripped=/grippers=/anchored=, not both"
+        )
     if closed and not rig.closed:
         raise ValueError("closed=True but the rig is open: build the rig with closed=True")
     return rig
@@ -442,7 +458,9 @@ class OfflineStep:
     tol: float = 0.0
 
     @classmethod
-    def build(cls, source: JacobianSource, feature: Feature, gain: NDArray[np.float64]) -> OfflineStep | None:
+    def build(
+        cls, source: JacobianSource, feature: Feature, gain: NDArray[np.float64]
+    ) -> OfflineStep | None:
         """The step for the offline ASAP source and the position feature (None if not applicable)."""
         J_sg = getattr(source, "J_sg", None)
         if J_sg is None or not isinstance(feature, Positions):
@@ -452,7 +470,11 @@ class OfflineStep:
         if rig.law == 11:
             K = -gain @ np.linalg.pinv(J_sg)
             return cls(11, shape, frozen(K.reshape(-1, 2, K.shape[1])))  # K.dot(e): (n_g, 2)
-        if rig.n_grippers != 1 or J_sg.shape[0] < 3 or not np.array_equal(gain, gain[0, 0] * np.eye(3)):
+        if (
+            rig.n_grippers != 1
+            or J_sg.shape[0] < 3
+            or not np.array_equal(gain, gain[0, 0] * np.eye(3))
+        ):
             return None
         k = float(gain[0, 0])
         J1, J2 = J_sg[:, 0:2], J_sg[:, 2:4]
@@ -472,7 +494,9 @@ class OfflineStep:
             float(a1 @ a1), 2.0 * float(a1 @ b1), float(b1 @ b1), 1e-12 * float(a @ a + b @ b),
         )  # fmt: skip
 
-    def __call__(self, q_s: object, q_sd: object, gripper_poses: object) -> NDArray[np.float64] | None:
+    def __call__(
+        self, q_s: object, q_sd: object, gripper_poses: object
+    ) -> NDArray[np.float64] | None:
         if not (
             type(q_s) is _ND and type(q_sd) is _ND and q_s.dtype is q_sd.dtype is _F64
             and q_s.shape == q_sd.shape == self.shape
@@ -483,7 +507,11 @@ class OfflineStep:
             if math.isfinite(sum(e.tolist())):
                 return self.F.dot(e)
             return None
-        if not (type(gripper_poses) is _ND and gripper_poses.dtype is _F64 and gripper_poses.shape == (1, 3)):
+        if not (
+            type(gripper_poses) is _ND
+            and gripper_poses.dtype is _F64
+            and gripper_poses.shape == (1, 3)
+        ):
             return None
         f0, f1, fa, fb = self.F.dot(e).tolist()
         ((x, y, beta),) = gripper_poses.tolist()
@@ -495,5 +523,11 @@ class OfflineStep:
             return None
         w = (sn * fa - cs * fb) / den
         return np.array(
-            ((f0 - (sn * self.pa0 - cs * self.pb0) * w, f1 - (sn * self.pa1 - cs * self.pb1) * w, w),)
+            (
+                (
+                    f0 - (sn * self.pa0 - cs * self.pb0) * w,
+                    f1 - (sn * self.pa1 - cs * self.pb1) * w,
+                    w,
+                ),
+            )
         )

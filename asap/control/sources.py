@@ -79,12 +79,16 @@ class OfflineASAP(_Source):
         A model of the same rest shape to reuse.
     """
 
-    def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int], model: ASAPModel | None = None) -> None:
+    def __init__(
+        self, rest: ArrayLike, rig: Rig, servoed: Sequence[int], model: ASAPModel | None = None
+    ) -> None:
         super().__init__(rest, rig, servoed)
         self.model = ASAPModel(self.rest, rig.closed) if model is None else model
         ng2 = 2 * len(rig.held)
         #: J_sg of eq. (9): servoed-node velocities per gripped-node velocity (anchors excluded).
-        self.J_sg = frozen(servo_jacobian(self.model, list(rig.constrained), list(self.servoed))[:, :ng2])
+        self.J_sg = frozen(
+            servo_jacobian(self.model, list(rig.constrained), list(self.servoed))[:, :ng2]
+        )
         self.constant = rig.law == 11
         self._parts = None
 
@@ -149,7 +153,12 @@ class DiminishingRigidity(_Source):
 
         holders = rig.grippers if rig.law == 13 else [(g,) for g in rig.gripped]
         self._w = frozen(
-            np.array([[np.exp(-self.k * min(dist(i, j) for j in h)) for h in holders] for i in self.servoed])
+            np.array(
+                [
+                    [np.exp(-self.k * min(dist(i, j) for j in h)) for h in holders]
+                    for i in self.servoed
+                ]
+            )
         )
         self.constant = rig.law == 11
 
@@ -276,7 +285,9 @@ class Oracle(_Source):
 
     senses_whole_rod = True
 
-    def __init__(self, plant, rest: ArrayLike, rig: Rig, servoed: Sequence[int], eps: float = 1e-6) -> None:
+    def __init__(
+        self, plant, rest: ArrayLike, rig: Rig, servoed: Sequence[int], eps: float = 1e-6
+    ) -> None:
         super().__init__(rest, rig, servoed)
         if plant is None:
             raise ValueError("the oracle controller needs the plant")
@@ -312,11 +323,11 @@ class Oracle(_Source):
             )  # fmt: skip
             return
         Jc = self.plant.equilibrium_jacobian()[dofs(self.servoed)][:, self._g_cols]
-        self._J = Jc @ gripper_poses_jacobian(state, self.grip_lengths) if self.rig.law == 13 else Jc
+        self._J = (
+            Jc @ gripper_poses_jacobian(state, self.grip_lengths) if self.rig.law == 13 else Jc
+        )
 
     def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
         if self._J is None:
             raise ValueError("the oracle has not observed the plant yet")
         return self._J
-
-

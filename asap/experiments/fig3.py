@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from numpy.typing import NDArray
 
 from ..control import ShapeController
@@ -41,10 +40,10 @@ __all__ = [
     "GRIPPED",
     "LENGTH",
     "LOOP",
-    "N",
     "RIG",
     "STAGES",
     "Fig3Stage",
+    "N",
     "plant_servo_jacobian",
     "reference_targets",
     "rest_shape",
@@ -84,13 +83,23 @@ class Fig3Stage:
 
 STAGES: tuple[Fig3Stage, ...] = (
     # stage 1: the straight rod is tilted into an asymmetric arch
-    Fig3Stage(servoed=(19, 40), targets=((0.220, 0.195), (0.542, 0.287)), grippers=((0.10, -0.10), (0.80, 0.10))),
+    Fig3Stage(
+        servoed=(19, 40),
+        targets=((0.220, 0.195), (0.542, 0.287)),
+        grippers=((0.10, -0.10), (0.80, 0.10)),
+    ),
     # stage 2: new servoed nodes; the arch is folded deeper and tilted the other way
-    Fig3Stage(servoed=(9, 50), targets=((0.260, 0.340), (0.744, 0.252)), grippers=((0.20, 0.20), (0.75, 0.10))),
+    Fig3Stage(
+        servoed=(9, 50),
+        targets=((0.260, 0.340), (0.744, 0.252)),
+        grippers=((0.20, 0.20), (0.75, 0.10)),
+    ),
 )
 """The two stages of Fig. 3 (Sect. V-A). Our choice: the paper does not give them."""
 
-AGGRESSIVE = Fig3Stage(servoed=(19, 40), targets=((0.640, 0.309), (0.360, 0.309)), grippers=((0.60, 0.0), (0.40, 0.0)))
+AGGRESSIVE = Fig3Stage(
+    servoed=(19, 40), targets=((0.640, 0.309), (0.360, 0.309)), grippers=((0.60, 0.0), (0.40, 0.0))
+)
 """A stage beyond the paper's: the grippers cross over and the rod curls into a loop (tight bending)."""
 
 
@@ -178,4 +187,6 @@ def plant_servo_jacobian(plant, shape, servoed, h: float = 1e-6) -> NDArray[np.f
     q = np.array(shape, dtype=float)
     sv = list(servoed)
     p = q[plant.constrained].ravel()
-    return fd_equilibrium_jacobian(plant, q, p, lambda x: x.reshape(-1, 2), lambda qq: qq[sv].ravel(), h=h)
+    return fd_equilibrium_jacobian(
+        plant, q, p, lambda x: x.reshape(-1, 2), lambda qq: qq[sv].ravel(), h=h
+    )

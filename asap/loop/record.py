@@ -196,7 +196,9 @@ def concat_records(records: Sequence[Record]) -> StagedRecord:
             or r.grippers.shape[1:] != first.grippers.shape[1:]
             or r.velocities.shape[1:] != first.velocities.shape[1:]
         ):
-            raise ValueError(f"stage {j} has different grippers (or a different control law) than stage 0")
+            raise ValueError(
+                f"stage {j} has different grippers (or a different control law) than stage 0"
+            )
     t, offset = [], 0.0
     for r in records:
         t.append(np.asarray(r.t, dtype=float) - r.t[0] + offset)
@@ -219,7 +221,9 @@ def concat_records(records: Sequence[Record]) -> StagedRecord:
         settings=last.settings,
         feature=last.feature,
         weights=last.weights,
-        plant_converged=np.concatenate([np.asarray(r.plant_converged, dtype=bool) for r in records]),
+        plant_converged=np.concatenate(
+            [np.asarray(r.plant_converged, dtype=bool) for r in records]
+        ),
         compute_time=np.concatenate([np.asarray(r.compute_time) for r in records]),
         blocked=any(r.blocked for r in records),
         stage=np.concatenate([np.full(len(r.t), k, dtype=int) for k, r in enumerate(records)]),

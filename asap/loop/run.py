@@ -26,7 +26,9 @@ class LoopDiverged(RuntimeError):
     """The closed loop produced a non-finite command or gripper state."""
 
 
-def limit_command(v: NDArray[np.float64], max_speed: float | None, max_rate: float | None) -> NDArray[np.float64]:
+def limit_command(
+    v: NDArray[np.float64], max_speed: float | None, max_rate: float | None
+) -> NDArray[np.float64]:
     """Scale a command down, one factor for all grippers, to the robot's speed limits.
 
     No gripper exceeds ``max_speed`` (linear) or ``max_rate`` (angular, pose
@@ -203,14 +205,25 @@ def simulate(
     anchors = q[list(rig.anchored)].copy()
     lengths = controller.grip_lengths
     servoed = list(controller.servoed)
-    limit = np.inf if settings.max_strain is None else (1.0 + settings.max_strain) * plant.rest_length()
+    limit = (
+        np.inf if settings.max_strain is None else (1.0 + settings.max_strain) * plant.rest_length()
+    )
     tgt = np.asarray(target, dtype=float)
 
     def place(st):
         placed = rig.place(st, anchors, lengths)
         return placed if perm is None else placed[perm]
 
-    shapes, errors, vels, states, smin, smax, length, pc = [q], [], [], [state.copy()], [], [], [], []
+    shapes, errors, vels, states, smin, smax, length, pc = (
+        [q],
+        [],
+        [],
+        [state.copy()],
+        [],
+        [],
+        [],
+        [],
+    )
     ctime: list[float] = []
     s = plant.scales()
     smin.append(s.min())

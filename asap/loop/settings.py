@@ -112,5 +112,3 @@ class LoopSettings:
         if unknown:
             raise ValueError(f"unknown loop setting(s) {sorted(unknown)}")
         return cls(**d)
-
-

@@ -32,7 +32,12 @@ class BandedAssembler:
     """
 
     def __init__(
-        self, groups: Sequence[np.ndarray], red: np.ndarray, nf: int, banded: bool, cons: np.ndarray | None = None
+        self,
+        groups: Sequence[np.ndarray],
+        red: np.ndarray,
+        nf: int,
+        banded: bool,
+        cons: np.ndarray | None = None,
     ) -> None:
         self.nf = nf
         self.banded = banded and nf > 0
@@ -83,7 +88,9 @@ class BandedAssembler:
         """The free-by-constrained block H_fc, dense ``(nf, nc)``."""
         vals = np.concatenate([b.ravel().take(t) for b, t in zip(blocks, self._ctake)])
         flat = np.concatenate(self._cflat)
-        return np.bincount(flat, weights=vals, minlength=self.nf * self.nc).reshape(self.nf, self.nc)
+        return np.bincount(flat, weights=vals, minlength=self.nf * self.nc).reshape(
+            self.nf, self.nc
+        )
 
     def solve_any(self, H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """Solve with Cholesky, or with a pivoted LU if H is not positive definite."""
@@ -109,7 +116,9 @@ class BandedAssembler:
     def lowest_mode(self, H: np.ndarray) -> tuple[float, np.ndarray]:
         """Lowest eigenvalue and a unit eigenvector, its sign fixed by :func:`fix_sign`."""
         if self.banded:
-            w, v = la.eig_banded(H, lower=False, select="i", select_range=(0, 0), check_finite=False)
+            w, v = la.eig_banded(
+                H, lower=False, select="i", select_range=(0, 0), check_finite=False
+            )
         else:
             w, v = la.eigh(H, subset_by_index=(0, 0), check_finite=False)
         return float(w[0]), fix_sign(v[:, 0])
@@ -254,7 +263,11 @@ class _NewtonPlant(_Plant):
         self._asm = BandedAssembler(groups, red, fdof.size, banded=not self.closed, cons=cons)
         self._asap = ASAPRod(self.rest, self.constrained, self.closed)
         self.tol, self.max_iter = float(tol), int(max_iter)
-        self._escale, self._sscale, self._cscale = float(energy_scale), float(step_scale), float(curvature_scale)
+        self._escale, self._sscale, self._cscale = (
+            float(energy_scale),
+            float(step_scale),
+            float(curvature_scale),
+        )
         self.iterations, self.converged, self.buckled = 0, True, False
 
     def _hessian(self, aux, clamp: bool) -> np.ndarray:

@@ -52,7 +52,9 @@ class ARAPRod(_NewtonPlant):
         self._w = (cb @ S.T).reshape(m, 6)  # T L_k c
         self._cc = np.einsum("mi,mi->m", self._u, self._u)
         self._const = 0.5 * float(self._cc.sum())
-        self._d = np.stack([2 * tri, 2 * tri + 1], axis=2).reshape(m, 6)  # coordinates of each triad
+        self._d = np.stack([2 * tri, 2 * tri + 1], axis=2).reshape(
+            m, 6
+        )  # coordinates of each triad
         self._P = np.kron(np.eye(3) - 1.0 / 3.0, np.eye(2))  # the 6x6 block of L_k
         size = float(np.sqrt(self._cc.mean()))
         self._setup_newton([self._d], float(tol) * size, max_iter, self._const, size, 1.0)

@@ -33,10 +33,14 @@ class ASAPRod(_Plant):
         A closed ring.
     """
 
-    def __init__(self, rest: ArrayLike, constrained: Sequence[int] | Rig, closed: bool = False) -> None:
+    def __init__(
+        self, rest: ArrayLike, constrained: Sequence[int] | Rig, closed: bool = False
+    ) -> None:
         super().__init__(rest, constrained, closed)
         model = ASAPModel(self.rest, self.closed)
-        self._map = servo_jacobian(model, self.constrained, list(self.free)) if self.free.size else None
+        self._map = (
+            servo_jacobian(model, self.constrained, list(self.free)) if self.free.size else None
+        )
         self.converged = True
 
     def equilibrium(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:

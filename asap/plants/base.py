@@ -64,7 +64,9 @@ class Plant(Protocol):
 class _Plant:
     """The shared state of the package's plants: rest shape, constrained nodes, current shape."""
 
-    def __init__(self, rest: ArrayLike, constrained: Sequence[int] | Rig, closed: bool = False) -> None:
+    def __init__(
+        self, rest: ArrayLike, constrained: Sequence[int] | Rig, closed: bool = False
+    ) -> None:
         if isinstance(constrained, Rig):
             if closed and not constrained.closed:
                 raise ValueError("closed=True but the rig is open: build the rig with closed=True")
@@ -123,7 +125,8 @@ def fd_equilibrium_jacobian(
     positions: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     measure: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     h: float = 1e-6,
-    difference: Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]] | None = None,
+    difference: Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
+    | None = None,
 ) -> NDArray[np.float64]:
     """Central finite differences of a plant's equilibrium: the plant's own Jacobian (compare eq. (9)).
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-
 from numpy.typing import ArrayLike
 
 from .._checks import as_points
@@ -120,7 +119,11 @@ class ElasticRod(_NewtonPlant):
         phi = self._turning(a, b)
         dphi = phi - self._phibar
         kb = self.EI / self._lbar
-        E = 0.5 * float(np.sum(ks * strain**2)) + 0.5 * float(np.sum(kb * dphi**2)) - float(self._fvec @ x)
+        E = (
+            0.5 * float(np.sum(ks * strain**2))
+            + 0.5 * float(np.sum(kb * dphi**2))
+            - float(self._fvec @ x)
+        )
         # stretching gradient on the two edge nodes
         fe = (ks * strain)[:, None] * ehat
         g = np.zeros_like(q)
@@ -137,21 +140,25 @@ class ElasticRod(_NewtonPlant):
         return E, g, (ehat, le, ks, strain, a, b, la2, lb2, gphi, kb, dphi)
 
     def _blocks(self, aux, clamp: bool):
-        ehat, le, ks, strain, a, b, la2, lb2, gphi, kb, dphi = aux
+        ehat, le, ks, _, a, b, la2, lb2, gphi, kb, dphi = aux
         I2 = np.eye(2)
         P = ehat[:, :, None] * ehat[:, None, :]
         t = 1.0 - self._l / le  # (|e| - l)/|e|
         if clamp:
             t = np.maximum(t, 0.0)
         Ke = ks[:, None, None] * (P + t[:, None, None] * (I2 - P))  # d2E/de2
-        He = np.concatenate([np.concatenate([Ke, -Ke], axis=2), np.concatenate([-Ke, Ke], axis=2)], axis=1)
+        He = np.concatenate(
+            [np.concatenate([Ke, -Ke], axis=2), np.concatenate([-Ke, Ke], axis=2)], axis=1
+        )
         gv = gphi.reshape(-1, 6)
         Hb = kb[:, None, None] * gv[:, :, None] * gv[:, None, :]
         if not clamp:
             # (phi - phibar) * d2phi; d(S a/|a|^2)/da = (S - 2 S a a^T/|a|^2)/|a|^2
             def d2(v, v2):
                 Sv = v @ S.T
-                return (S[None] - 2.0 * Sv[:, :, None] * v[:, None, :] / v2[:, None, None]) / v2[:, None, None]
+                return (S[None] - 2.0 * Sv[:, :, None] * v[:, None, :] / v2[:, None, None]) / v2[
+                    :, None, None
+                ]
 
             Da, Db = d2(a, la2), d2(b, lb2)  # d(dphi/da)/da = -Da, d(dphi/db)/db = Db
             # phi depends on a = q_i - q_{i-1}, b = q_{i+1} - q_i

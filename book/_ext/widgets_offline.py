@@ -97,7 +97,7 @@ CONFIG_JS = """\
   }
   window.requirejs.config({ paths: paths });
 })();
-""" % json.dumps(list(MODULES))
+""".replace("%s", json.dumps(list(MODULES)))
 
 
 def _url(name: str) -> str:
@@ -131,7 +131,9 @@ def check_vendor(vendor: Path = VENDOR) -> None:
     for name in FILES.values():
         path = vendor / name
         if not path.is_file():
-            raise ExtensionError(f"the vendored file {path} is missing (see book/_vendor/README.md)")
+            raise ExtensionError(
+                f"the vendored file {path} is missing (see book/_vendor/README.md)"
+            )
         if name not in expected:
             raise ExtensionError(f"{name} has no checksum in {sums}")
         if _sha256(path) != expected[name]:

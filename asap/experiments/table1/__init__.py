@@ -46,11 +46,20 @@ from .fit import (
     straight_guess,
 )
 from .replay import GAIN, SETTINGS, arap_jacobian, closest_equilibrium, range_split, replay
-from .setup import GEOMETRIES, INITIAL_TOLERANCE, NODE_FITS, Geometry, bending, feature_error, features
+from .setup import (
+    GEOMETRIES,
+    INITIAL_TOLERANCE,
+    NODE_FITS,
+    Geometry,
+    bending,
+    feature_error,
+    features,
+)
 
 __all__ = [
     "ANGLE_SCALE",
     "BENDING_WEIGHT",
+    "GAIN",
     "GEOMETRIES",
     "INITIAL_TOLERANCE",
     "MARGIN",
@@ -58,7 +67,6 @@ __all__ = [
     "N_NODES",
     "POSITION_SCALE",
     "RODS",
-    "GAIN",
     "SETTINGS",
     "STRETCH_SCALE",
     "TABLE1",

@@ -132,7 +132,9 @@ class _Evaluator:
         self.free = np.arange(9) if free is None else np.asarray(free)
         self.x_all = self.pack(geo)
         if self.free.size and self.free.max() >= self.x_all.size:
-            raise ValueError(f"free indices go up to {self.x_all.size - 1} (9 numbers, then one per servoed point)")
+            raise ValueError(
+                f"free indices go up to {self.x_all.size - 1} (9 numbers, then one per servoed point)"
+            )
         self._key, self._shapes = None, {}
 
     @staticmethod
@@ -149,7 +151,9 @@ class _Evaluator:
             base_angle=float(v[2]),
             grip=tuple(float(a) for a in v[3:6]),
             target_grip=tuple(float(a) for a in v[6:9]),
-            servoed=self.geo.servoed if not np.any(self.free >= 9) else tuple(float(a) for a in v[9:]),
+            servoed=self.geo.servoed
+            if not np.any(self.free >= 9)
+            else tuple(float(a) for a in v[9:]),
         )
 
     def _eval(self, g: Geometry, warm: bool) -> np.ndarray:
@@ -240,7 +244,10 @@ def is_robust(exp: Experiment, geo: Geometry, step: float = 1e-3, jump: float = 
             for sgn in (-1.0, 1.0):
                 v = list(getattr(geo, field))
                 v[k] += sgn * step
-                if np.abs(mismatch(exp, replace(geo, **{field: tuple(v)}), which) - ref).max() > jump * step:
+                if (
+                    np.abs(mismatch(exp, replace(geo, **{field: tuple(v)}), which) - ref).max()
+                    > jump * step
+                ):
                     return False
     return True
 
@@ -287,7 +294,12 @@ def candidate_servoed(
 
 
 def fit_candidate(
-    exp: Experiment, length: float, anchored_end: str, servoed, target_weight: float = 1.0, max_nfev: int = 60
+    exp: Experiment,
+    length: float,
+    anchored_end: str,
+    servoed,
+    target_weight: float = 1.0,
+    max_nfev: int = 60,
 ):
     """One candidate of :func:`search`: :func:`fit` from :func:`straight_guess`, twice (the
     target gripper pose starting from :func:`rigid_guess` and from the initial gripper pose).
@@ -334,7 +346,10 @@ def search(
         if robust:
             results.append(best)
         if log is not None:
-            log(f"{length} {anchored_end} {sv} cost {best[0]:.4g}" + ("" if robust else " (on a branch jump: dropped)"))
+            log(
+                f"{length} {anchored_end} {sv} cost {best[0]:.4g}"
+                + ("" if robust else " (on a branch jump: dropped)")
+            )
 
     for length in lengths:
         for sv in candidate_servoed(exp, length, stride):
@@ -405,13 +420,22 @@ def search_initial_first(
         if c > (1.0 + keep) * best:
             break
         for start in (rigid_guess(exp, g0.grip), g0.grip):
-            g, _ = fit(exp, replace(g0, target_grip=start), which=("target",), free=(6, 7, 8), max_nfev=max_nfev)
+            g, _ = fit(
+                exp,
+                replace(g0, target_grip=start),
+                which=("target",),
+                free=(6, 7, 8),
+                max_nfev=max_nfev,
+            )
             g, r = fit(exp, g, target_weight=target_weight, max_nfev=max_nfev)
             robust = is_robust(exp, g)
             if robust:
                 out.append((0.5 * float(r @ r), g, r))
             if log is not None:
-                log(f"both {g.servoed} cost {0.5 * float(r @ r):.4g}" + ("" if robust else " (on a branch jump: dropped)"))
+                log(
+                    f"both {g.servoed} cost {0.5 * float(r @ r):.4g}"
+                    + ("" if robust else " (on a branch jump: dropped)")
+                )
     out.sort(key=lambda t: t[0])
     return out
 
@@ -432,7 +456,9 @@ def fit_points(
     joint fit's cost function at the result.
     """
     if exp.feature != "position":
-        raise ValueError("only position features can lie between nodes (a pose is measured at two adjacent nodes)")
+        raise ValueError(
+            "only position features can lie between nodes (a pose is measured at two adjacent nodes)"
+        )
     free = np.arange(9 + exp.n_points)
     g, _ = fit(exp, geo, free=free, target_weight=target_weight, max_nfev=max_nfev)
     g, _ = fit(exp, g, which=("target",), free=(6, 7, 8), max_nfev=max_nfev)

@@ -18,14 +18,19 @@ __all__ = ["GAIN", "SETTINGS", "arap_jacobian", "closest_equilibrium", "range_sp
 #: ``||e||``, the robot's speed limits (linear m/s, angular rad/s; :func:`asap.simulate` scales
 #: the whole command, keeping its direction), and the largest stretch of the rod the robot may
 #: cause (``max_strain``: a force-limited robot holding a nearly inextensible rod).
-SETTINGS = LoopSettings(dt=0.05, steps=600, tol=1e-4, max_speed=0.05, max_rate=0.2, max_strain=0.005)
+SETTINGS = LoopSettings(
+    dt=0.05, steps=600, tol=1e-4, max_speed=0.05, max_rate=0.2, max_strain=0.005
+)
 
 #: Gain k_p of law (13).
 GAIN = 1.0
 
 
 def replay(
-    number: int, geometry: Geometry | None = None, settings: LoopSettings = SETTINGS, gain: float = GAIN
+    number: int,
+    geometry: Geometry | None = None,
+    settings: LoopSettings = SETTINGS,
+    gain: float = GAIN,
 ) -> Record:
     """Replay experiment ``number`` in simulation: law (13) with the ASAP Jacobian drives the ARAP rod.
 
@@ -84,7 +89,9 @@ def closest_equilibrium(geo: Geometry, exp: Experiment, shape, grip, max_nfev: i
             r[2] = wrap_angle(r[2])
         return r
 
-    sol = least_squares(fun, np.asarray(grip, dtype=float), x_scale=np.array([0.01, 0.01, 0.1]), max_nfev=max_nfev)
+    sol = least_squares(
+        fun, np.asarray(grip, dtype=float), x_scale=np.array([0.01, 0.01, 0.1]), max_nfev=max_nfev
+    )
     return sol.x, fun(sol.x)
 
 
