@@ -14,26 +14,26 @@ parts:
   - caption: The model and the controller
     numbered: true
     chapters:
-      - file: notebooks/01_asap_energy
-      - file: notebooks/02_servo_jacobian
-      - file: notebooks/03_control_laws
-      - file: notebooks/04_arap_approximation
+      - file: notebooks/02_asap_energy
+      - file: notebooks/03_servo_jacobian
+      - file: notebooks/04_control_laws
+      - file: notebooks/05_arap_approximation
 
   - caption: The paper's results
     numbered: true
     chapters:
-      - file: notebooks/05_simulation_fig3        # Sect. V-A, Fig. 3
-      - file: notebooks/06_table1_replayed        # Sect. V-B, Table I, Figs 5-10
+      - file: notebooks/06_simulation_fig3        # Sect. V-A, Fig. 3
+      - file: notebooks/07_table1_replayed        # Sect. V-B, Table I, Figs 5-10
 
   - caption: Explore
     numbered: true
     chapters:
-      - file: notebooks/07_explore_sliders        # sliders; an animation in the book
+      - file: notebooks/08_explore_sliders        # sliders; an animation in the book
 
   - caption: Beyond the paper
     numbered: true
     chapters:
-      - file: notebooks/08_benchmark              # five Jacobians, two rods, 200 tasks
+      - file: notebooks/09_benchmark              # five Jacobians, two rods, 200 tasks
 
   - caption: Back matter
     numbered: false

@@ -26,7 +26,7 @@ from built_book import HTML, dump_dom
 from built_book import require_build as _require_build
 
 #: pages that must exist and contain display math: a prose chapter and a notebook
-REQUIRED_PAGES = ("book/problem.html", "notebooks/01_asap_energy.html")
+REQUIRED_PAGES = ("book/problem.html", "notebooks/02_asap_energy.html")
 
 #: where the book serves MathJax from (see book/_ext/mathjax_offline.py)
 MATHJAX_DIR = "_mathjax"

@@ -44,7 +44,7 @@ VENDOR = ROOT / "book" / "_vendor"
 
 
 #: a page that must exist and hold sliders (ipywidgets.interactive)
-REQUIRED_PAGES = ("notebooks/07_explore_sliders.html",)
+REQUIRED_PAGES = ("notebooks/08_explore_sliders.html",)
 #: where the book serves the widget scripts from (see book/_ext/widgets_offline.py)
 WIDGETS_DIR = "_widgets"
 #: the scripts every widget page loads, in this order

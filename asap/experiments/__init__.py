@@ -1,1 +1,5 @@
-"""The paper's scenarios as data and runners: ``fig3`` (Sect. V-A) and ``table1`` (Sect. V-B)."""
+"""The paper's scenarios: the simulation of Sect. V-A (Fig. 3) and the robot experiments of Sect. V-B (Table I)."""
+
+__all__ = ["fig3", "table1"]
+
+from . import fig3, table1
