@@ -26,7 +26,15 @@ def test_import_asap_does_not_import_matplotlib():
 
 
 def test_the_entry_points_are_importable_from_asap():
-    for name in ("Rig", "ASAPModel", "LoopSettings", "ElasticRod", "make_controller", "simulate", "Record"):
+    for name in (
+        "Rig",
+        "ASAPModel",
+        "LoopSettings",
+        "ElasticRod",
+        "make_controller",
+        "simulate",
+        "Record",
+    ):
         assert name in asap.__all__ and hasattr(asap, name)
     assert sorted(asap.__all__) == sorted(set(asap.__all__))
 
@@ -54,7 +62,13 @@ def test_every_public_function_and_class_has_a_docstring():
 def test_no_controller_inherits_from_another():
     # the law is one class; a Jacobian source is composed with it, never derived from it
     assert control.ShapeController.__bases__ == (object,)
-    sources = [control.OfflineASAP, control.DiminishingRigidity, control.Broyden, control.OnlineARAP, control.Oracle]
+    sources = [
+        control.OfflineASAP,
+        control.DiminishingRigidity,
+        control.Broyden,
+        control.OnlineARAP,
+        control.Oracle,
+    ]
     for cls in sources:
         assert not issubclass(cls, control.ShapeController)
         assert not any(issubclass(cls, other) for other in sources if other is not cls), cls
@@ -65,8 +79,13 @@ def test_make_controller_composes_the_law_with_a_source():
     rest = asap.straight_rod(12, 1.0)
     rig = asap.Rig.both_ends(12)
     plant = asap.ARAPRod(rest, rig)
-    kinds = {"asap": control.OfflineASAP, "dr": control.DiminishingRigidity, "broyden": control.Broyden,
-             "arap": control.OnlineARAP, "oracle": control.Oracle}
+    kinds = {
+        "asap": control.OfflineASAP,
+        "dr": control.DiminishingRigidity,
+        "broyden": control.Broyden,
+        "arap": control.OnlineARAP,
+        "oracle": control.Oracle,
+    }
     for name, cls in kinds.items():
         ctrl = asap.make_controller(name, rest, [4, 8], rig, plant=plant)
         assert type(ctrl) is asap.ShapeController and type(ctrl.source) is cls

@@ -53,10 +53,18 @@ def test_simulate_takes_settings_or_overrides():
     rest = asap.straight_rod(20, 1.0)
     rig = asap.Rig.both_ends(20)
     target = [[0.5, 0.05]]
-    a = asap.simulate(asap.ShapeController(rest, [10], rig), asap.ARAPRod(rest, rig), target,
-                      asap.LoopSettings(dt=0.1, steps=50))
-    b = asap.simulate(asap.ShapeController(rest, [10], rig), asap.ARAPRod(rest, rig), target, dt=0.1, steps=50)
+    a = asap.simulate(
+        asap.ShapeController(rest, [10], rig),
+        asap.ARAPRod(rest, rig),
+        target,
+        asap.LoopSettings(dt=0.1, steps=50),
+    )
+    b = asap.simulate(
+        asap.ShapeController(rest, [10], rig), asap.ARAPRod(rest, rig), target, dt=0.1, steps=50
+    )
     assert a.settings == b.settings and a.steps == b.steps
     assert (a.errors == b.errors).all()
     with pytest.raises(ValueError, match="LoopSettings"):
-        asap.simulate(asap.ShapeController(rest, [10], rig), asap.ARAPRod(rest, rig), target, {"dt": 0.1})
+        asap.simulate(
+            asap.ShapeController(rest, [10], rig), asap.ARAPRod(rest, rig), target, {"dt": 0.1}
+        )

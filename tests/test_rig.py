@@ -13,7 +13,12 @@ def test_factories_and_what_they_know():
     ends = asap.Rig.both_ends(n)
     assert (ends.law, ends.held, ends.constrained, ends.state_size) == (11, (0, 9), (0, 9), 4)
     clamp = asap.Rig.clamped(n)
-    assert (clamp.law, clamp.held, clamp.anchored, clamp.constrained) == (13, (8, 9), (0, 1), (8, 9, 0, 1))
+    assert (clamp.law, clamp.held, clamp.anchored, clamp.constrained) == (
+        13,
+        (8, 9),
+        (0, 1),
+        (8, 9, 0, 1),
+    )
     assert clamp.n_grippers == 1 and clamp.gripper_dof == 3 and clamp.state_size == 3
     last = asap.Rig.clamped(n, "last")
     assert last.grippers == ((0, 1),) and last.anchored == (9, 8)
@@ -30,7 +35,9 @@ def test_factories_and_what_they_know():
 def test_the_rig_is_frozen_and_normalised():
     rig = asap.Rig(gripped=[np.int64(0), 9.0], anchored=np.array([4]))
     assert rig.gripped == (0, 9) and rig.anchored == (4,)
-    assert rig == asap.Rig(gripped=(0, 9), anchored=(4,)) and hash(rig) == hash(asap.Rig(gripped=(0, 9), anchored=(4,)))
+    assert rig == asap.Rig(gripped=(0, 9), anchored=(4,)) and hash(rig) == hash(
+        asap.Rig(gripped=(0, 9), anchored=(4,))
+    )
     with pytest.raises(AttributeError):
         rig.gripped = (1, 2)
 
@@ -84,7 +91,7 @@ def test_state_and_positions_are_inverse():
                 np.testing.assert_allclose(state[h], asap.gripper_pose(q[i], q[j]))
         # a moved state moves the held nodes and leaves the anchors alone
         moved = rig.positions(state + 0.1, q)
-        np.testing.assert_allclose(moved[len(rig.held):], q[list(rig.anchored)])
+        np.testing.assert_allclose(moved[len(rig.held) :], q[list(rig.anchored)])
         assert not np.allclose(moved[: len(rig.held)], q[list(rig.held)])
     with pytest.raises(ValueError, match="gripper state must have shape"):
         asap.Rig.clamped(12).positions(np.zeros((1, 2)), q)
@@ -95,5 +102,7 @@ def test_grip_lengths_are_given_by_the_shape_or_the_caller():
     rig = asap.Rig.clamped(11)
     np.testing.assert_allclose(rig.grip_lengths(rest), [0.1])
     pose = rig.state(rest)
-    np.testing.assert_allclose(rig.positions(pose, rest, [0.2])[:2], [[0.85, 0.0], [1.05, 0.0]], atol=1e-15)
+    np.testing.assert_allclose(
+        rig.positions(pose, rest, [0.2])[:2], [[0.85, 0.0], [1.05, 0.0]], atol=1e-15
+    )
     assert asap.Rig.both_ends(11).grip_lengths(rest).size == 0
