@@ -13,3 +13,12 @@ from .base import Plant, PlantError, fd_equilibrium_jacobian
 from .elastic import ElasticRod
 
 __all__ = ["ARAPRod", "ASAPRod", "ElasticRod", "Plant", "PlantError", "fd_equilibrium_jacobian"]
+
+
+def __getattr__(name: str):
+    """``MujocoRod`` on first use: importing it imports MuJoCo (``pip install asap[mujoco]``)."""
+    if name == "MujocoRod":
+        from .mujoco_rod import MujocoRod
+
+        return MujocoRod
+    raise AttributeError(f"module 'asap.plants' has no attribute {name!r}")

@@ -1,0 +1,377 @@
+"""MuJoCo's rod as a plant: a planar discrete elastic rod simulated by MuJoCo, settled quasi-statically.
+
+A plant none of the package's own code computes: the bending energy is
+MuJoCo's 1-D flex elasticity (a discrete elastic rod with bending and twist),
+the stretching energy MuJoCo's tendon springs, and every settle is a run of
+``mujoco.mj_step``. It needs the optional dependency ``mujoco``
+(``pip install asap[mujoco]``); ``import asap`` does not import it, and
+``asap.plants.MujocoRod`` imports this module (and MuJoCo) on first use.
+
+The model (:attr:`MujocoRod.xml` is the MJCF it compiles):
+
+* one body per node, at the rest position (the rest shape is MuJoCo's
+  reference configuration ``qpos0``, so a curved rest is stress free); a free
+  node's body has two slide joints, x and y, so the rod stays in the plane;
+  a constrained node's body is a mocap body whose position is set from the
+  constrained positions, so held and anchored nodes are exactly where they are
+  put (a pose gripper's two nodes and a clamp need nothing special);
+* a ``<flex dim="1">`` over these bodies with ``<elasticity young="E">`` and a
+  circular section of radius ``r``, ``E = EI / (pi r^4 / 4)``: MuJoCo's
+  bending energy ``EI / (l_0 + l_1) |kappa b - kappa b_0|^2`` per interior
+  node, with ``|kappa b| = 2 tan(phi / 2)`` for a turning angle ``phi``,
+  is ``1/2 EI phi^2 / lbar`` to leading order, the bending energy of
+  :class:`asap.ElasticRod`;
+* one spatial tendon per edge with stiffness ``EA / l`` and spring length
+  ``l`` (the rest length): the stretching energy ``1/2 EA (|e| - l)^2 / l`` of
+  :class:`asap.ElasticRod` (MuJoCo's rod elasticity has no stretching);
+* per-edge twist bodies with a hinge joint each, named as ``<flexcomp>`` names
+  them (``rod_twist_0`` ... ``rod_twist``): with them MuJoCo keeps a rod's
+  rest curvature in the edges' material frames, and a curved rest rotated in
+  the plane stays stress free;
+* ``<option integrator="discrete" solver="Newton" timestep="1">``, gravity and
+  contacts off.
+
+Settling. The ``discrete`` integrator is implicit in position: with the
+velocities set to zero before each step, one ``mj_step`` solves
+``(M / h^2 + K) dq = f`` for the step ``dq``, with ``f`` the elastic forces and
+``K`` MuJoCo's positive semidefinite approximation of their stiffness: a
+regularised Newton step on the rod's energy (kinetic energy is removed after
+every step, "kinetic damping"). ``K`` lacks the geometric stiffness of a
+tendon under tension ``T`` (``T / |e|`` across the edge), so a rod pulled
+taut overshoots and oscillates between two shapes. The geometric stiffness
+``T k^2`` of a bending wave of wavenumber ``k`` exceeds its bending stiffness
+``EI k^4`` by at most ``T^2 / (4 EI)`` per unit length, so the regularisation
+``M / h^2`` of a node is ``regularization`` [N/m] plus ``lbar T^2 / (4 EI)``
+(``lbar`` its Voronoi length, ``T`` the larger tension of its edges),
+refreshed (as vertex masses, with ``mujoco.mj_setConst``) when it changes by
+more than a factor of two. A settle stops when no node moved
+more than ``tol`` [m] in the last step.
+
+Failures. MuJoCo answers an unstable simulation (a non-finite or huge
+acceleration, position or velocity) with a warning and silently resets the
+state to ``qpos0``, the rest shape. Every settle watches MuJoCo's warning
+counters and raises :class:`asap.PlantError` instead. A settle that reaches
+``max_steps`` raises :class:`asap.PlantError` too, or, with
+``raise_on_failure=False``, returns the last shape with ``converged`` False.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._checks import as_number, as_positive
+from ..rig import Rig
+from .asap_rod import ASAPRod
+from .base import PlantError, _Plant
+
+__all__ = ["MujocoRod"]
+
+_INSTALL = (
+    "asap.plants.MujocoRod needs MuJoCo, which is not installed: pip install asap[mujoco] "
+    "(or pip install mujoco)"
+)
+
+try:
+    import mujoco
+except ImportError as exc:
+    raise ImportError(_INSTALL) from exc
+
+
+def _num(x: float) -> str:
+    return f"{float(x):.17g}"
+
+
+class MujocoRod(_Plant):
+    """MuJoCo's planar discrete elastic rod (bending by flex elasticity, stretching by tendons).
+
+    Follows :class:`asap.Plant` like :class:`asap.ElasticRod`, with the same
+    meaning of ``EI`` and ``EA``; see the module docstring for the MJCF model
+    and the settling scheme. ``steps`` and ``settle_time`` (seconds) give the
+    cost of the last :meth:`equilibrium`, ``converged`` and ``last_move`` its
+    outcome.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape (stress free; may be curved).
+    constrained : sequence of int or Rig
+        The held and anchored nodes, in the order :meth:`equilibrium` takes
+        their positions (or a rig: its ``constrained`` order).
+    closed : bool, optional
+        A closed ring. Not supported: MuJoCo creates twist joints only for open
+        rods, and without them a curved rest is not kept when it rotates.
+    EI : float, optional
+        Bending stiffness [N m^2].
+    EA : float, optional
+        Stretching stiffness [N].
+    radius : float, optional
+        Radius of the circular section [m]; only sets Young's modulus
+        ``E = EI / (pi r^4 / 4)`` (contacts are off).
+    tol : float, optional
+        A settle ends when no node moved more than this in one step [m].
+    max_steps : int, optional
+        Step cap of one settle.
+    regularization : float, optional
+        Base regularising stiffness per node, ``M / h^2`` [N/m].
+    timestep : float, optional
+        MuJoCo's time step [s] (with the velocities reset every step only
+        ``M / h^2`` matters; kept at 1 so the vertex mass is that stiffness).
+    raise_on_failure : bool, optional
+        Whether a settle that reaches ``max_steps`` raises
+        :class:`asap.PlantError` (default) or returns with ``converged`` False.
+
+    Raises
+    ------
+    ValueError
+        If a stiffness, the radius, ``tol``, ``max_steps``, ``regularization``
+        or ``timestep`` is not positive and finite, if ``regularization *
+        timestep**2`` (the vertex mass) is below 1e-12, for a closed rod, or if
+        the constrained nodes do not pin the rod.
+    ImportError
+        If MuJoCo is not installed.
+
+    Examples
+    --------
+    >>> import asap
+    >>> rest = asap.straight_rod(40, 0.8)
+    >>> rod = asap.plants.MujocoRod(rest, asap.Rig.both_ends(40))
+    >>> q = rod.equilibrium([[0.0, 0.0], [0.7, 0.1]])
+    >>> rod.converged
+    True
+    """
+
+    def __init__(
+        self,
+        rest: ArrayLike,
+        constrained: Sequence[int] | Rig,
+        closed: bool = False,
+        *,
+        EI: float = 1.0,
+        EA: float = 1e4,
+        radius: float = 0.005,
+        tol: float = 1e-6,
+        max_steps: int = 5000,
+        regularization: float = 1.0,
+        timestep: float = 1.0,
+        raise_on_failure: bool = True,
+    ) -> None:
+        super().__init__(rest, constrained, closed)
+        if self.closed:
+            raise ValueError(
+                "closed=True is not supported by MujocoRod: MuJoCo gives only open rods the twist "
+                "joints that keep a curved rest shape when it rotates; use asap.ElasticRod for a ring"
+            )
+        self.EI = as_positive(EI, "EI")
+        self.EA = as_positive(EA, "EA")
+        self.radius = as_positive(radius, "radius")
+        self.tol = as_positive(tol, "tol")
+        self.regularization = as_positive(regularization, "regularization")
+        self.timestep = as_positive(timestep, "timestep")
+        steps = as_number(max_steps, "max_steps")
+        if steps != int(steps) or steps < 1:
+            raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+        self.max_steps = int(steps)
+        self.raise_on_failure = bool(raise_on_failure)
+        if self.regularization * self.timestep**2 < 1e-12:
+            raise ValueError(
+                "regularization * timestep**2 is the vertex mass MuJoCo integrates and must be at "
+                f"least 1e-12 kg, got {self.regularization * self.timestep**2:g}"
+            )
+
+        n = self.n
+        i = np.arange(n - 1)
+        e = self.rest[i + 1] - self.rest[i]
+        self._l = np.hypot(e[:, 0], e[:, 1])
+        lbar = np.zeros(n)
+        lbar[:-1] += 0.5 * self._l
+        lbar[1:] += 0.5 * self._l
+        self._lbar = lbar[self.free]
+        self._xml = self._mjcf()
+        self._model = mujoco.MjModel.from_xml_string(self._xml)
+        self._data = mujoco.MjData(self._model)
+        self._scratch = mujoco.MjData(self._model)
+        m = self._model
+        # where each free node's two slide joints and each constrained node's mocap body are
+        self._free_body = np.array([m.body(f"v{k}").id for k in self.free], dtype=int)
+        self._qadr = np.array([m.jnt_qposadr[m.body_jntadr[b]] for b in self._free_body], dtype=int)
+        self._origin = self.rest[self.free].copy()
+        mocap_of_node = {k: int(m.body_mocapid[m.body(f"v{k}").id]) for k in self.constrained}
+        self._mocap = np.array([mocap_of_node[k] for k in self.constrained], dtype=int)
+        self._warnings = [
+            mujoco.mjtWarning.mjWARN_BADQACC,
+            mujoco.mjtWarning.mjWARN_BADQPOS,
+            mujoco.mjtWarning.mjWARN_BADQVEL,
+        ]
+        self._asap = ASAPRod(self.rest, self.constrained, self.closed)
+        self._mu = np.zeros(self.free.size)
+        self._set_regularization(np.full(self.free.size, self.regularization))
+        self.steps, self.settle_time, self.last_move = 0, 0.0, 0.0
+        self.converged = True
+
+    # -- the model -----------------------------------------------------------------------
+    @property
+    def xml(self) -> str:
+        """The MJCF model this plant compiled (a string)."""
+        return self._xml
+
+    @property
+    def model(self) -> Any:
+        """The compiled ``mujoco.MjModel``."""
+        return self._model
+
+    def _mjcf(self) -> str:
+        n, rest = self.n, self.rest
+        held = set(self.constrained)
+        inertia = 1e-9  # of the slide bodies' rotation: they have no rotational joint
+        bodies = []
+        for k, (x, y) in enumerate(rest):
+            pos = f'pos="{_num(x)} {_num(y)} 0"'
+            if k in held:
+                bodies.append(f'<body name="v{k}" mocap="true" {pos}><site name="s{k}"/></body>')
+            else:
+                bodies.append(
+                    f'<body name="v{k}" {pos}>'
+                    f'<inertial pos="0 0 0" mass="{_num(self.regularization * self.timestep**2)}" '
+                    f'diaginertia="{inertia} {inertia} {inertia}"/>'
+                    '<joint name="x{0}" type="slide" axis="1 0 0"/>'
+                    '<joint name="y{0}" type="slide" axis="0 1 0"/>'
+                    f'<site name="s{k}"/></body>'.format(k)
+                )
+        # per-edge twist bodies, as <flexcomp> makes them for an open elastic rod
+        twist = [f"rod_twist_{k}" for k in range(n - 2)] + ["rod_twist"]
+        for name in twist:
+            bodies.append(
+                f'<body name="{name}"><inertial pos="0 0 0" mass="1e-09" '
+                f'diaginertia="2.5e-07 2.5e-07 2.5e-07"/><joint name="{name}" axis="1 0 0"/></body>'
+            )
+        tendons = "".join(
+            f'<spatial stiffness="{_num(self.EA / l)}" springlength="{_num(l)}">'
+            f'<site site="s{k}"/><site site="s{k + 1}"/></spatial>'
+            for k, l in enumerate(self._l)
+        )
+        young = self.EI / (np.pi * self.radius**4 / 4.0)
+        names = " ".join(f"v{k}" for k in range(n))
+        zeros = " ".join("0 0 0" for _ in range(n))
+        elements = " ".join(f"{k} {k + 1}" for k in range(n - 1))
+        return (
+            '<mujoco model="asap rod">\n'
+            '  <option timestep="' + _num(self.timestep) + '" gravity="0 0 0" '
+            'integrator="discrete" solver="Newton" jacobian="sparse">\n'
+            '    <flag contact="disable" gravity="disable" actuation="disable"/>\n'
+            "  </option>\n"
+            "  <worldbody>\n    " + "\n    ".join(bodies) + "\n  </worldbody>\n"
+            "  <tendon>" + tendons + "</tendon>\n"
+            "  <deformable>\n"
+            f'    <flex name="rod" dim="1" radius="{_num(self.radius)}" body="{names}" '
+            f'vertex="{zeros}" element="{elements}">\n'
+            '      <contact contype="0" conaffinity="0"/>\n'
+            f'      <elasticity young="{_num(young)}" poisson="0"/>\n'
+            "    </flex>\n"
+            "  </deformable>\n"
+            "</mujoco>\n"
+        )
+
+    # -- settling ------------------------------------------------------------------------
+    def _set_regularization(self, mu: NDArray[np.float64]) -> None:
+        """Vertex masses ``mu h^2`` (recomputed constants in a scratch MjData)."""
+        m = self._model
+        m.body_mass[self._free_body] = mu * self.timestep**2
+        mujoco.mj_setConst(m, self._scratch)
+        self._mu = mu.copy()
+
+    def _tension_stiffness(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Per free node: ``regularization`` plus ``lbar T^2 / (4 EI)`` for its edges' largest tension T."""
+        e = q[1:] - q[:-1]
+        le = np.hypot(e[:, 0], e[:, 1])
+        t = np.maximum(self.EA * (le - self._l) / self._l, 0.0)
+        node = np.zeros(self.n)
+        np.maximum(node[:-1], t, out=node[:-1])
+        np.maximum(node[1:], t, out=node[1:])
+        return self.regularization + self._lbar * node[self.free] ** 2 / (4.0 * self.EI)
+
+    def _warning_count(self) -> int:
+        return sum(int(self._data.warning[w].number) for w in self._warnings)
+
+    def equilibrium(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:
+        """The ``(n, 2)`` quasi-static shape with the constrained nodes held at the given positions.
+
+        Warm-started from the current :attr:`shape` moved by the linear ASAP
+        response to the new constrained positions; then MuJoCo steps with the
+        velocities zeroed before each step until no node moves more than
+        ``tol`` in a step.
+
+        Parameters
+        ----------
+        constrained_positions : array_like
+            ``(len(constrained), 2)`` positions, in the order of :attr:`constrained`.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, 2)`` shape (also stored as :attr:`shape`).
+
+        Raises
+        ------
+        ValueError
+            If the positions are not ``(len(constrained), 2)`` finite numbers.
+        asap.PlantError
+            If MuJoCo's simulation became unstable (MuJoCo would reset it), or if
+            the settle reached ``max_steps`` and ``raise_on_failure`` is true.
+        """
+        t0 = time.perf_counter()
+        p = self._positions(constrained_positions)
+        m, d = self._model, self._data
+        prev = self._shape
+        guess = self._asap._settle(p - prev[self.constrained]) + prev
+        guess[self.constrained] = p
+        d.mocap_pos[self._mocap, 0] = p[:, 0]
+        d.mocap_pos[self._mocap, 1] = p[:, 1]
+        d.qpos[self._qadr] = guess[self.free, 0] - self._origin[:, 0]
+        d.qpos[self._qadr + 1] = guess[self.free, 1] - self._origin[:, 1]
+        warned = self._warning_count()
+        q = guess
+        converged, move, steps = False, np.inf, 0
+        for steps in range(1, self.max_steps + 1):
+            mu = self._tension_stiffness(q)
+            if np.any((mu > 2.0 * self._mu) | (mu < 0.5 * self._mu)):
+                self._set_regularization(mu)
+            d.qvel[:] = 0.0
+            mujoco.mj_step(m, d)
+            if self._warning_count() != warned or not np.all(np.isfinite(d.qpos)):
+                self._shape = prev
+                self.converged, self.steps = False, steps
+                self.settle_time = time.perf_counter() - t0
+                raise PlantError(
+                    f"MuJoCo's simulation of the rod became unstable at step {steps} of a settle "
+                    "(MuJoCo would silently reset it to the rest shape): the stiffness, the "
+                    "time step or the motion of the constrained nodes is too large"
+                )
+            new = q.copy()
+            new[self.free, 0] = self._origin[:, 0] + d.qpos[self._qadr]
+            new[self.free, 1] = self._origin[:, 1] + d.qpos[self._qadr + 1]
+            move = float(np.abs(new - q).max())
+            q = new
+            if move <= self.tol:
+                converged = True
+                break
+        self._shape = q
+        self.converged, self.steps, self.last_move = converged, steps, move
+        self.settle_time = time.perf_counter() - t0
+        if not converged and self.raise_on_failure:
+            raise PlantError(
+                f"MuJoCo's rod did not settle in {self.max_steps} steps (the last step still "
+                f"moved a node by {move:.3g} m > tol = {self.tol:g} m): raise max_steps or "
+                "regularization, or move the constrained nodes by less"
+            )
+        return q.copy()
+
+    def reset(self) -> None:
+        """Return to the rest shape (MuJoCo's state too; the next settle starts there)."""
+        super().reset()
+        mujoco.mj_resetData(self._model, self._data)
+        self._set_regularization(np.full(self.free.size, self.regularization))
