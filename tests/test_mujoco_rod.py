@@ -1,0 +1,303 @@
+"""Tests of MuJoCo's rod as a plant (asap.plants.MujocoRod): protocol, validation, closed loop.
+
+The validation numbers themselves are printed by benchmarks/validate_mujoco.py.
+"""
+
+import importlib.util
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import asap
+
+HAS_MUJOCO = importlib.util.find_spec("mujoco") is not None
+needs_mujoco = pytest.mark.skipif(
+    not HAS_MUJOCO, reason="MuJoCo is not installed (pip install asap[mujoco])"
+)
+
+N, L = 40, 0.8
+
+
+def polygon_arc(n, length, phi):
+    """Regular polygon of n - 1 sides of length length / (n - 1) turning phi in all."""
+    l = length / (n - 1)
+    ang = phi / (n - 2) * np.arange(n - 1)
+    return np.vstack([[0.0, 0.0], np.cumsum(l * np.c_[np.cos(ang), np.sin(ang)], axis=0)])
+
+
+def rigid(q, angle, shift):
+    c, s = np.cos(angle), np.sin(angle)
+    return q @ np.array([[c, -s], [s, c]]).T + np.asarray(shift)
+
+
+# -- import behaviour (needs no MuJoCo) --------------------------------------------------
+def test_import_asap_does_not_import_mujoco():
+    code = "import sys, asap, asap.plants; assert 'mujoco' not in sys.modules, 'imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_missing_mujoco_gives_an_import_error_naming_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # makes "import mujoco" fail
+    monkeypatch.delitem(sys.modules, "asap.plants.mujoco_rod", raising=False)
+    with pytest.raises(ImportError, match=r"pip install asap\[mujoco\]"):
+        asap.plants.MujocoRod  # noqa: B018
+
+
+def test_plants_module_has_no_other_lazy_names():
+    with pytest.raises(AttributeError, match="NoSuchRod"):
+        asap.plants.NoSuchRod  # noqa: B018
+
+
+# -- the plant protocol ------------------------------------------------------------------
+@pytest.fixture
+def clamped():
+    rest = asap.straight_rod(N, L)
+    rig = asap.Rig.clamped(N)
+    return rest, rig, asap.plants.MujocoRod(rest, rig)
+
+
+@needs_mujoco
+def test_follows_the_plant_protocol(clamped):
+    rest, rig, rod = clamped
+    assert isinstance(rod, asap.Plant)
+    assert rod.n == N and rod.closed is False
+    assert rod.constrained == list(rig.constrained)
+    assert not rod.rest.flags.writeable
+    np.testing.assert_array_equal(rod.rest, rest)
+    assert rod.length() == pytest.approx(L) and rod.rest_length() == pytest.approx(L)
+    np.testing.assert_allclose(rod.scales(), 1.0)
+    p = rig.positions(rig.state(rest) + [-0.05, 0.1, 0.4], rest)
+    q = rod.equilibrium(p)
+    assert q.shape == (N, 2) and rod.converged and rod.steps >= 1 and rod.settle_time > 0
+    np.testing.assert_array_equal(q[rod.constrained], p)  # held exactly (mocap bodies)
+    np.testing.assert_array_equal(rod.shape, q)
+    rod.reset()
+    np.testing.assert_array_equal(rod.shape, rest)
+
+
+@needs_mujoco
+def test_the_shape_setter_is_the_next_warm_start(clamped):
+    rest, rig, rod = clamped
+    p = rig.positions(rig.state(rest) + [-0.05, 0.1, 0.4], rest)
+    q = rod.equilibrium(p)
+    cold = rod.steps
+    rod.shape = q
+    again = rod.equilibrium(p)
+    assert rod.steps < cold
+    np.testing.assert_allclose(again, q, atol=5 * rod.tol)
+
+
+@needs_mujoco
+def test_a_plain_list_of_constrained_nodes_in_any_order():
+    rest = asap.straight_rod(N, L)
+    rod = asap.plants.MujocoRod(rest, [N - 1, 0])
+    q = rod.equilibrium([[0.75, 0.1], [0.0, 0.0]])
+    np.testing.assert_array_equal(q[[N - 1, 0]], [[0.75, 0.1], [0.0, 0.0]])
+
+
+@needs_mujoco
+def test_the_mjcf_holds_the_stiffness_mapping(clamped):
+    rest, rig, rod = clamped
+    xml = rod.xml
+    young = 1.0 / (np.pi * 0.005**4 / 4)
+    assert f'young="{young:.17g}"' in xml
+    assert 'integrator="discrete"' in xml and "<flex " in xml and "rod_twist_0" in xml
+    assert xml.count("<spatial ") == N - 1 and xml.count('mocap="true"') == len(rig.constrained)
+    assert rod.model.nmocap == len(rig.constrained)
+
+
+@needs_mujoco
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"EI": 0.0}, "EI"),
+        ({"EA": float("nan")}, "EA"),
+        ({"radius": -1.0}, "radius"),
+        ({"tol": 0.0}, "tol"),
+        ({"max_steps": 0}, "max_steps"),
+        ({"max_steps": 2.5}, "max_steps"),
+        ({"regularization": -1.0}, "regularization"),
+        ({"timestep": 1e-9}, "vertex mass"),
+        ({"closed": True}, "closed"),
+    ],
+)
+def test_bad_arguments_raise_value_errors(kwargs, match):
+    closed = kwargs.pop("closed", False)
+    n = 12
+    rest = asap.arc_rod(n, 1.0, 2 * np.pi * (n - 1) / n) if closed else asap.straight_rod(n, 1.0)
+    with pytest.raises(ValueError, match=match):
+        asap.plants.MujocoRod(rest, [0, n // 2], closed, **kwargs)
+
+
+@needs_mujoco
+def test_bad_positions_raise_a_value_error(clamped):
+    _, _, rod = clamped
+    with pytest.raises(ValueError, match="constrained_positions"):
+        rod.equilibrium(np.zeros((3, 2)))
+
+
+# -- validation ----------------------------------------------------------------------------
+@needs_mujoco
+def test_equilibria_match_the_elastic_rod_for_position_grippers():
+    rest = asap.imperfect_rest(asap.straight_rod(N, L), 1e-6, seed=3)
+    rig = asap.Rig.both_ends(N)
+    ends = rest[[0, -1]]
+    for goal in ([[0.0, 0.1], [0.65, -0.1]], [[0.1, 0.05], [0.7, 0.1]]):
+        mj = asap.plants.MujocoRod(rest, rig)
+        el = asap.ElasticRod(rest, rig)
+        worst = 0.0
+        for s in np.linspace(0.1, 1.0, 10):
+            p = ends + s * (np.array(goal) - ends)
+            worst = max(worst, np.linalg.norm(mj.equilibrium(p) - el.equilibrium(p), axis=1).max())
+        assert worst <= 1e-3
+        assert np.abs(mj.shape[:, 1]).max() > 0.1  # bent (buckled), not a trivial case
+
+
+@needs_mujoco
+def test_equilibria_match_the_elastic_rod_for_a_pose_gripper(clamped):
+    rest, rig, _ = clamped
+    for d in ([0.0, 0.1, 0.3], [-0.3, 0.3, 2.0], [0.0, -0.2, -1.0]):
+        mj = asap.plants.MujocoRod(rest, rig)
+        el = asap.ElasticRod(rest, rig)
+        worst = 0.0
+        for s in np.linspace(0.1, 1.0, 10):
+            p = rig.positions(rig.state(rest) + s * np.array(d), rest)
+            worst = max(worst, np.linalg.norm(mj.equilibrium(p) - el.equilibrium(p), axis=1).max())
+        assert worst <= 1e-3
+
+
+@needs_mujoco
+def test_stretching_matches_EA():
+    rest = asap.straight_rod(N, L)
+    for EA in (1e3, 1e4):
+        mj = asap.plants.MujocoRod(rest, [0, N - 1], EA=EA)
+        q = mj.equilibrium([[0.0, 0.0], [L + 1e-3, 0.0]])
+        # a straight rod pulled 1 mm: uniform strain, length L + 1 mm, tension EA * 1e-3 / L
+        np.testing.assert_allclose(np.diff(q[:, 0]), (L + 1e-3) / (N - 1), atol=1e-7)
+        np.testing.assert_array_equal(q[:, 1], 0.0)
+
+
+@needs_mujoco
+@pytest.mark.parametrize("turning", [1.0, 3.0])
+def test_a_curved_rest_stays_stress_free(turning):
+    rest = asap.arc_rod(N, L, turning)
+    held = asap.plants.MujocoRod(rest, asap.Rig.both_ends(N))
+    assert np.abs(held.equilibrium(rest[[0, -1]]) - rest).max() <= 1e-12
+    rig = asap.Rig.pose_ends(N)
+    rod = asap.plants.MujocoRod(rest, rig)
+    for angle, shift in ((0.3, (0.1, -0.05)), (-2.5, (0.0, 0.4))):
+        moved = rigid(rest, angle, shift)
+        rod.reset()
+        q = rod.equilibrium(moved[list(rig.constrained)])
+        assert np.linalg.norm(q - moved, axis=1).max() <= 1e-9
+
+
+@needs_mujoco
+@pytest.mark.parametrize("phi", [1.0, 4.0])
+def test_a_pure_end_moment_gives_a_circular_arc(phi):
+    straight = asap.straight_rod(N, L)
+    rig = asap.Rig.pose_ends(N)
+    rod = asap.plants.MujocoRod(straight, rig)
+    for s in np.linspace(0.1, 1.0, 10):
+        q = rod.equilibrium(rig.positions(rig.state(polygon_arc(N, L, s * phi)), straight))
+    arc = polygon_arc(N, L, phi)
+    assert np.linalg.norm(q - arc, axis=1).max() <= 1e-7
+    # the arc is bent: its middle is far from the chord
+    assert np.abs(arc[N // 2, 1]) > 0.05
+
+
+@needs_mujoco
+def test_settling_precision_follows_tol(clamped):
+    rest, rig, _ = clamped
+    seq = [rig.positions(rig.state(rest) + s * np.array([0.0, -0.2, -1.0]), rest) for s in (0.5, 1)]
+    tight = asap.plants.MujocoRod(rest, rig, tol=1e-11, max_steps=100000)
+    for p in seq:
+        ref = tight.equilibrium(p)
+    errors = []
+    for tol in (1e-4, 1e-6, 1e-8):
+        rod = asap.plants.MujocoRod(rest, rig, tol=tol, max_steps=100000)
+        for p in seq:
+            q = rod.equilibrium(p)
+        errors.append(np.linalg.norm(q - ref, axis=1).max())
+        assert errors[-1] <= 20 * tol
+    assert errors[0] > errors[1] > errors[2]
+
+
+@needs_mujoco
+def test_an_unstable_simulation_raises_instead_of_resetting():
+    rest = asap.straight_rod(20, L)
+    rig = asap.Rig.clamped(20)
+    rod = asap.plants.MujocoRod(rest, rig, EI=1e30)
+    before = rod.shape.copy()
+    with pytest.raises(asap.PlantError, match="unstable"):
+        rod.equilibrium(rig.positions(rig.state(rest) + [0.05, 0.1, 0.5], rest))
+    assert not rod.converged
+    np.testing.assert_array_equal(rod.shape, before)
+
+
+@needs_mujoco
+def test_an_unsettled_rod_raises_or_reports(clamped):
+    rest, rig, _ = clamped
+    p = rig.positions(rig.state(rest) + [-0.05, 0.1, 0.4], rest)
+    with pytest.raises(asap.PlantError, match="did not settle"):
+        asap.plants.MujocoRod(rest, rig, max_steps=1).equilibrium(p)
+    rod = asap.plants.MujocoRod(rest, rig, max_steps=1, raise_on_failure=False)
+    q = rod.equilibrium(p)
+    assert not rod.converged and rod.steps == 1 and rod.last_move > rod.tol
+    assert np.all(np.isfinite(q))
+
+
+@needs_mujoco
+def test_deterministic_bit_for_bit(clamped):
+    rest, rig, _ = clamped
+    runs = []
+    for _ in range(2):
+        rod = asap.plants.MujocoRod(rest, rig)
+        runs.append(
+            [
+                rod.equilibrium(
+                    rig.positions(rig.state(rest) + s * np.array([-0.1, 0.2, 1.0]), rest)
+                )
+                for s in (0.3, 0.6, 1.0)
+            ]
+        )
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
+
+
+# -- closed loop ---------------------------------------------------------------------------
+@needs_mujoco
+def test_closed_loop_law_11_converges():
+    rest = asap.imperfect_rest(asap.straight_rod(N, L), 1e-6, seed=1)
+    rig = asap.Rig.both_ends(N)
+    servoed = [13, 26]
+    goal = asap.ElasticRod(rest, rig).equilibrium(
+        rig.positions(rig.state(rest) + [[0.05, 0.05], [-0.1, 0.1]], rest)
+    )
+    ctrl = asap.make_controller("asap", rest, servoed, rig)
+    rec = asap.simulate(
+        ctrl,
+        asap.plants.MujocoRod(rest, rig),
+        goal[servoed],
+        asap.LoopSettings(dt=0.1, steps=400, tol=1e-4, max_speed=0.1),
+    )
+    assert rec.converged and rec.residual <= 1e-4 and rec.plant_converged.all()
+
+
+@needs_mujoco
+def test_closed_loop_law_13_converges(clamped):
+    rest, rig, _ = clamped
+    servoed = [20, 30]
+    goal = asap.ElasticRod(rest, rig).equilibrium(
+        rig.positions(rig.state(rest) + [-0.02, 0.08, 0.2], rest)
+    )
+    ctrl = asap.make_controller("asap", rest, servoed, rig)
+    rec = asap.simulate(
+        ctrl,
+        asap.plants.MujocoRod(rest, rig),
+        goal[servoed],
+        asap.LoopSettings(dt=0.1, steps=400, tol=1e-4, max_speed=0.1, max_rate=0.5),
+    )
+    assert rec.converged and rec.residual <= 1e-4 and rec.plant_converged.all()
