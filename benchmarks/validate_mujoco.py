@@ -22,6 +22,9 @@ Run:  python benchmarks/validate_mujoco.py
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import numpy as np
 
 import asap
@@ -157,12 +160,17 @@ def main() -> None:
     rest = asap.straight_rod(20, L)
     rig = asap.Rig.clamped(20)
     rod = MujocoRod(rest, rig, EI=1e30, EA=EA)
-    try:
-        rod.equilibrium(rig.positions(rig.state(rest) + [0.05, 0.1, 0.5], rest))
-    except asap.PlantError as exc:
-        print(f"   EI = 1e30: asap.PlantError: {exc}")
-    else:
-        print("   EI = 1e30: no error (unexpected)")
+    here = os.getcwd()
+    with tempfile.TemporaryDirectory() as tmp:
+        os.chdir(tmp)  # MuJoCo appends its warning to MUJOCO_LOG.TXT in the working directory
+        try:
+            rod.equilibrium(rig.positions(rig.state(rest) + [0.05, 0.1, 0.5], rest))
+        except asap.PlantError as exc:
+            print(f"   EI = 1e30: asap.PlantError: {exc}")
+        else:
+            print("   EI = 1e30: no error (unexpected)")
+        finally:
+            os.chdir(here)
 
 
 if __name__ == "__main__":

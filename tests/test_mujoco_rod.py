@@ -226,7 +226,8 @@ def test_settling_precision_follows_tol(clamped):
 
 
 @needs_mujoco
-def test_an_unstable_simulation_raises_instead_of_resetting():
+def test_an_unstable_simulation_raises_instead_of_resetting(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warning to MUJOCO_LOG.TXT here
     rest = asap.straight_rod(20, L)
     rig = asap.Rig.clamped(20)
     rod = asap.plants.MujocoRod(rest, rig, EI=1e30)

@@ -49,7 +49,8 @@ more than ``tol`` [m] in the last step.
 
 Failures. MuJoCo answers an unstable simulation (a non-finite or huge
 acceleration, position or velocity) with a warning and silently resets the
-state to ``qpos0``, the rest shape. Every settle watches MuJoCo's warning
+state to ``qpos0``, the rest shape (it also prints the warning and appends it
+to ``MUJOCO_LOG.TXT`` in the working directory). Every settle watches MuJoCo's warning
 counters and raises :class:`asap.PlantError` instead. A settle that reaches
 ``max_steps`` raises :class:`asap.PlantError` too, or, with
 ``raise_on_failure=False``, returns the last shape with ``converged`` False.
