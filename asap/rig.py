@@ -215,6 +215,22 @@ class Rig:
         check_pinned(c, self.constrained, closed=self.closed)
         return c
 
+    def order_for(self, constrained: Sequence[int]) -> NDArray[np.int_] | None:
+        """Indices that reorder :attr:`constrained` positions into a plant's ``constrained`` order.
+
+        None when the orders agree. Raises ValueError if the plant constrains other nodes.
+        """
+        pc, rc = [int(i) for i in constrained], list(self.constrained)
+        if sorted(pc) != sorted(rc):
+            raise ValueError(
+                f"the plant constrains nodes {sorted(pc)} but the rig holds {list(self.held)} "
+                f"and anchors {list(self.anchored)}: they must be the same nodes"
+            )
+        if pc == rc:
+            return None
+        where = {node: k for k, node in enumerate(rc)}
+        return np.array([where[node] for node in pc])
+
     def grip_lengths(self, shape: ArrayLike) -> NDArray[np.float64]:
         """Distance between the two nodes of each pose gripper in ``shape`` (empty for law (11))."""
         q = as_points(shape, "shape")

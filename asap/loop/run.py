@@ -102,21 +102,6 @@ def limit_strain(plant, place, state, v, dt, q_prev, limit, last_length):
     return q, frac * v
 
 
-def _plant_order(plant, rig: Rig) -> NDArray[np.int_] | None:
-    """Index into the rig's constrained order that gives the plant's (None: the same order)."""
-    pc = list(plant.constrained)
-    rc = list(rig.constrained)
-    if sorted(pc) != sorted(rc):
-        raise ValueError(
-            f"the plant constrains nodes {sorted(pc)} but the controller grips "
-            f"{list(rig.held)} and anchors {list(rig.anchored)}: they must be the same nodes"
-        )
-    if pc == rc:
-        return None
-    where = {node: k for k, node in enumerate(rc)}
-    return np.array([where[node] for node in pc])
-
-
 def simulate(
     controller,
     plant,
@@ -191,7 +176,7 @@ def simulate(
             f"the controller is built for a rod of {len(controller.rest)} nodes but the plant "
             f"has {plant.n}: build both from the same rest shape"
         )
-    perm = _plant_order(plant, rig)
+    perm = rig.order_for(plant.constrained)
     dt, tol, steps = settings.dt, settings.tol, settings.steps
     sensor = Sensor(settings)
 

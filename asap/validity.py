@@ -1,0 +1,310 @@
+"""Where a constant Jacobian drives the rod to its target: local convergence rates along a path.
+
+The law ``v = -K J^+ e`` uses a model Jacobian J (for the paper's method, the
+constant J_sg of eq. (9), composed with J_gp of eq. (12) for pose grippers);
+the rod responds through its true Jacobian ``J*(q)``. Near a state the error
+obeys
+
+* ``de/dt = -J* K J^+ e`` when J has full row rank (as many inputs as features,
+  or more): the loop converges locally iff every eigenvalue of ``J* K J^+`` has
+  a positive real part;
+* ``du/dt = -J^+ J* K u`` for ``u = J^+ e`` when J has full column rank (more
+  features than inputs, the under-actuated case): exactly, because J is
+  constant; the same test on the eigenvalues of ``J^+ J* K``.
+
+The non-zero eigenvalues of the two products are the same; the smaller one
+has no structural zeros. With a control period dt the discrete loop
+``e <- (I - dt J* K J^+) e`` needs ``|1 - dt lambda| < 1`` for each eigenvalue.
+:func:`convergence_rates` computes them; :func:`path_report` evaluates them
+along a path of gripper states on a plant, with the paper's own indicator,
+the triad scales s_k of eq. (14), beside them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._checks import as_array, as_count, dofs
+from .geometry import wrap_angle
+from .jacobian import gripper_poses_jacobian
+from .model import arap_gradient, asap_gradient, triad_scales
+
+__all__ = ["PathReport", "convergence_rates", "gradient_angles", "path_report", "plant_jacobian"]
+
+
+def _gain(gain: object, k: int) -> NDArray[np.float64]:
+    g = np.asarray(gain, dtype=float)
+    if g.ndim == 0:
+        if not (np.isfinite(g) and g > 0):
+            raise ValueError(f"gain must be a positive number or a {k}x{k} matrix, got {gain!r}")
+        return float(g) * np.eye(k)
+    if g.shape != (k, k) or not np.all(np.isfinite(g)):
+        raise ValueError(
+            f"a gain matrix must be {k}x{k} (the model Jacobian has {k} columns), got {g.shape}"
+        )
+    return g
+
+
+def convergence_rates(
+    J_plant: ArrayLike, J_model: ArrayLike, gain: float | ArrayLike = 1.0
+) -> NDArray[np.complex128]:
+    """Local convergence rates of the law ``v = -K J^+ e`` (eqs. (11), (13)) on a plant.
+
+    The eigenvalues of the smaller of ``J* K J^+`` (``m x m``, m features) and
+    ``J^+ J* K`` (``k x k``, k inputs), J the model Jacobian the law inverts and
+    J* the plant's true Jacobian at the current state.
+
+    * In continuous time the loop converges locally iff every returned
+      eigenvalue has a positive real part (full row rank J: ``de/dt = -J* K J^+
+      e``; full column rank J: ``u = J^+ e`` obeys ``du/dt = -J^+ J* K u``).
+    * With a control period dt (``e <- e - dt J* K J^+ e``) it converges locally iff
+      ``|1 - dt * lambda| < 1`` for each eigenvalue lambda.
+
+    ``J* = J`` gives all ones (K = I); ``J* = -J`` all minus ones.
+
+    Parameters
+    ----------
+    J_plant : array_like
+        ``(m, k)`` true Jacobian J* (features per actuated coordinate).
+    J_model : array_like
+        ``(m, k)`` model Jacobian J of the law.
+    gain : float or array_like, optional
+        The gain K: a positive scalar or a ``(k, k)`` matrix.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``min(m, k)`` complex eigenvalues, sorted by real part (smallest first).
+
+    Raises
+    ------
+    ValueError
+        If the shapes differ, an entry is not finite, or the gain is not positive.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> J = np.array([[1.0, 0.2], [0.0, 2.0]])
+    >>> convergence_rates(J, J).real
+    array([1., 1.])
+    >>> convergence_rates(-J, J).real
+    array([-1., -1.])
+    """
+    Jp = as_array(J_plant, "J_plant")
+    Jm = as_array(J_model, "J_model")
+    if Jp.ndim != 2 or Jp.shape != Jm.shape:
+        raise ValueError(
+            f"J_plant and J_model must be matrices of the same shape, got {Jp.shape} and {Jm.shape}"
+        )
+    m, k = Jm.shape
+    K = _gain(gain, k)
+    P = np.linalg.pinv(Jm)
+    M = Jp @ K @ P if m <= k else P @ Jp @ K
+    lam = np.linalg.eigvals(M)
+    return lam[np.argsort(lam.real, kind="stable")]
+
+
+def plant_jacobian(
+    plant, controller, gripper_state: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """The plant's true Jacobian J* at its current shape, in the controller's own coordinates.
+
+    The derivative of the controller's features (eq. (10), points between nodes, a
+    pose) with respect to its actuated coordinates (gripped-node positions for
+    law (11), gripper poses for law (13), through J_gp of eq. (12)), from the
+    plant's exact equilibrium Jacobian (``plant.equilibrium_jacobian()``).
+
+    Parameters
+    ----------
+    plant : Plant
+        A plant with ``equilibrium_jacobian`` (ARAPRod, ElasticRod, ASAPRod), at
+        the equilibrium to linearise at, constraining the controller's rig.
+    controller : ShapeController
+        Gives the rig, the servoed nodes and the feature.
+    gripper_state : array_like, optional
+        ``(n_e, 3)`` gripper poses (law (13)); default: measured in the plant's shape.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n_features, state_size)``: the J* of :func:`convergence_rates`.
+    """
+    rig = controller.rig
+    rig.order_for(plant.constrained)  # the same nodes, or a clear error
+    order = {node: k for k, node in enumerate(plant.constrained)}
+    cols = np.array([[2 * order[i], 2 * order[i] + 1] for i in rig.held]).ravel()
+    servoed = list(controller.servoed)
+    J = plant.equilibrium_jacobian()[dofs(servoed)][:, cols]
+    if rig.law == 13:
+        state = (
+            rig.state(plant.shape)
+            if gripper_state is None
+            else as_array(gripper_state, "gripper_state")
+        )
+        J = J @ gripper_poses_jacobian(state.reshape(-1, 3), controller.grip_lengths)
+    F = controller.features.jacobian(plant.shape[servoed])
+    return J if F is None else F @ J
+
+
+def gradient_angles(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDArray[np.float64]:
+    """Angle [rad] between the ARAP and the ASAP energy gradients at each node (Fig. 2, eq. (16)).
+
+    The node totals (summed over the triads a node belongs to) of
+    :func:`asap.arap_gradient` and :func:`asap.asap_gradient`; NaN where either
+    is zero (below 1e-12 of a rest segment: round-off, e.g. at a similarity of the
+    rest shape). For one triad the angle is always below 90 degrees (see the
+    chapter); for node totals it need not be.
+
+    Parameters
+    ----------
+    q, rest : array_like
+        ``(n, 2)`` shape and rest shape.
+    closed : bool, optional
+        A ring.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)`` angles in ``[0, pi]``.
+    """
+    gR = arap_gradient(q, rest, closed)
+    gH = asap_gradient(q, rest, closed)
+    dot = np.einsum("ij,ij->i", gR, gH)
+    nr, nh = np.hypot(gR[:, 0], gR[:, 1]), np.hypot(gH[:, 0], gH[:, 1])
+    out = np.full(len(dot), np.nan)
+    c = np.asarray(rest, dtype=float)
+    seg = np.hypot(*np.diff(c, axis=0).T)
+    tiny = 1e-12 * float(seg.mean())
+    ok = (nr > tiny) & (nh > tiny)
+    out[ok] = np.arccos(np.clip(dot[ok] / (nr[ok] * nh[ok]), -1.0, 1.0))
+    return out
+
+
+@dataclass
+class PathReport:
+    """The local convergence rates and the paper's indicators along a path of gripper states.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        ``(p,)`` path parameter in [0, 1].
+    states : numpy.ndarray
+        ``(p, n_g, 2|3)`` gripper states.
+    shapes : numpy.ndarray
+        ``(p, n, 2)`` the plant's equilibria.
+    rates : numpy.ndarray
+        ``(p, r)`` complex rates (:func:`convergence_rates`) at each point.
+    s_min, s_max : numpy.ndarray
+        ``(p,)`` range of the triad scales s_k (eq. (14)).
+    condition : numpy.ndarray
+        ``(p,)`` ``sigma_min / sigma_max`` of the model Jacobian (a singularity of J_sp J_gp(beta)).
+    converged : numpy.ndarray
+        ``(p,)`` whether the plant's solver converged.
+    """
+
+    t: NDArray[np.float64]
+    states: NDArray[np.float64]
+    shapes: NDArray[np.float64]
+    rates: NDArray[np.complex128]
+    s_min: NDArray[np.float64]
+    s_max: NDArray[np.float64]
+    condition: NDArray[np.float64]
+    converged: NDArray[np.bool_]
+
+    @property
+    def min_rate(self) -> NDArray[np.float64]:
+        """``(p,)`` the smallest real part of the rates at each point."""
+        return self.rates.real.min(axis=1)
+
+    @property
+    def worst(self) -> float:
+        """The smallest real part of the rates along the whole path."""
+        return float(self.min_rate.min())
+
+    @property
+    def stable(self) -> bool:
+        """Predicted: every rate has a positive real part at every point of the path."""
+        return bool(self.worst > 0.0)
+
+    @property
+    def unstable_fraction(self) -> float:
+        """Share of the path's points with a rate of non-positive real part."""
+        return float(np.mean(self.min_rate <= 0.0))
+
+
+def path_report(
+    plant,
+    controller,
+    start: ArrayLike,
+    goal: ArrayLike,
+    points: int = 41,
+    gain: float | ArrayLike = 1.0,
+) -> PathReport:
+    """Drive the plant along the straight gripper path from ``start`` to ``goal`` and report the rates.
+
+    At each of ``points`` equally spaced gripper states the plant settles
+    (warm-started from the previous point), and :func:`convergence_rates` of the
+    controller's model Jacobian against the plant's true one (:func:`plant_jacobian`)
+    are evaluated, with the triad scales s_k (eq. (14)) and the model Jacobian's
+    conditioning. The plant is left at the goal. Pose angles are interpolated on
+    the shortest arc.
+
+    Parameters
+    ----------
+    plant : Plant
+        The rod (with ``equilibrium_jacobian``), at the start state's equilibrium
+        or at rest.
+    controller : ShapeController
+        The law whose Jacobian is judged (offline ASAP or any source with a
+        state-independent Jacobian at these states).
+    start, goal : array_like
+        Gripper states ``(n_g, 2)`` or ``(n_e, 3)``.
+    points : int, optional
+        Number of points on the path, at least 2.
+    gain : float or array_like, optional
+        The gain K.
+
+    Returns
+    -------
+    PathReport
+    """
+    rig = controller.rig
+    a = as_array(start, "start").reshape(rig.n_grippers, rig.gripper_dof)
+    b = as_array(goal, "goal").reshape(rig.n_grippers, rig.gripper_dof)
+    points = as_count(points, "points", minimum=2)
+    if rig.law == 13:
+        b = b.copy()
+        b[:, 2] = a[:, 2] + wrap_angle(b[:, 2] - a[:, 2])
+    anchors = plant.shape[list(rig.anchored)].copy()
+    lengths = controller.grip_lengths
+    perm = rig.order_for(plant.constrained)
+    ts = np.linspace(0.0, 1.0, points)
+    states, shapes, rates, smin, smax, cond, conv = [], [], [], [], [], [], []
+    for t in ts:
+        st = (1.0 - t) * a + t * b
+        placed = rig.place(st, anchors, lengths)
+        q = plant.equilibrium(placed if perm is None else placed[perm])
+        Jp = plant_jacobian(plant, controller, st)
+        Jm = controller.jacobian(st if rig.law == 13 else None, q[list(controller.servoed)])
+        rates.append(convergence_rates(Jp, Jm, gain))
+        sv = np.linalg.svd(Jm, compute_uv=False)
+        cond.append(float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0)
+        s = triad_scales(q, plant.rest, plant.closed)
+        smin.append(float(s.min()))
+        smax.append(float(s.max()))
+        states.append(st)
+        shapes.append(q)
+        conv.append(bool(getattr(plant, "converged", True)))
+    return PathReport(
+        t=ts,
+        states=np.array(states),
+        shapes=np.array(shapes),
+        rates=np.array(rates),
+        s_min=np.array(smin),
+        s_max=np.array(smax),
+        condition=np.array(cond),
+        converged=np.array(conv),
+    )

@@ -1,0 +1,165 @@
+"""Local convergence rates of the law and their evaluation along paths (asap.validity)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import asap
+from asap.validity import convergence_rates, gradient_angles, path_report, plant_jacobian
+
+RNG = np.random.default_rng(11)
+
+
+@pytest.mark.parametrize("shape", [(4, 4), (2, 3), (6, 3), (3, 6)])
+def test_rates_of_the_exact_and_the_opposite_jacobian(shape):
+    J = RNG.standard_normal(shape)
+    lam = convergence_rates(J, J)
+    assert lam.shape == (min(shape),)
+    np.testing.assert_allclose(lam, np.ones(min(shape)), atol=1e-12)
+    np.testing.assert_allclose(convergence_rates(-J, J), -np.ones(min(shape)), atol=1e-12)
+    np.testing.assert_allclose(convergence_rates(J, J, gain=2.5).real, 2.5, atol=1e-12)
+
+
+def test_rates_are_the_eigenvalues_of_the_smaller_product():
+    # wide: de/dt = -J* K J^+ e; tall: du/dt = -J^+ J* K u (the non-zero spectra agree)
+    for m, k in ((2, 3), (5, 2)):
+        Jm = RNG.standard_normal((m, k))
+        Jp = Jm + 0.3 * RNG.standard_normal((m, k))
+        K = np.diag(RNG.uniform(0.5, 2.0, k))
+        lam = convergence_rates(Jp, Jm, K)
+        big = np.linalg.eigvals(Jp @ K @ np.linalg.pinv(Jm))
+        nonzero = np.sort_complex(big[np.abs(big) > 1e-10])
+        np.testing.assert_allclose(np.sort_complex(lam), nonzero, atol=1e-10)
+        assert np.all(np.diff(lam.real) >= 0)
+
+
+def test_a_rotated_plant_jacobian_has_rates_cos_and_sin():
+    # J* = R(phi) J for a 2x2 J: rates cos(phi) +- i sin(phi); unstable past 90 degrees
+    J = np.array([[1.0, 0.3], [-0.2, 0.8]])
+    for phi in (0.3, 1.2, 2.0):
+        R = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+        lam = convergence_rates(R @ J, J)
+        np.testing.assert_allclose(lam.real, [np.cos(phi)] * 2, atol=1e-12)
+        np.testing.assert_allclose(np.sort(np.abs(lam.imag)), [np.sin(phi)] * 2, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (dict(J_plant=np.ones((2, 2)), J_model=np.ones((2, 3))), "same shape"),
+        (dict(J_plant=np.ones((2, 2)), J_model=np.full((2, 2), np.nan)), "NaN"),
+        (dict(J_plant=np.ones((2, 2)), J_model=np.eye(2), gain=-1.0), "positive"),
+        (dict(J_plant=np.ones((2, 2)), J_model=np.eye(2), gain=np.eye(3)), "2x2"),
+    ],
+)
+def test_bad_input(bad, message):
+    with pytest.raises(ValueError, match=message):
+        convergence_rates(**bad)
+
+
+def _pose_setup(n=20, plant_kind="arap"):
+    rest = asap.arc_rod(n, 1.0, 0.8)
+    rig = asap.Rig.clamped(n)
+    plant = asap.ARAPRod(rest, rig) if plant_kind == "arap" else asap.ElasticRod(rest, rig, EA=1e4)
+    return rest, rig, plant
+
+
+@pytest.mark.parametrize("feature", ["position", "pose"])
+def test_plant_jacobian_is_the_derivative_of_the_features(feature):
+    rest, rig, plant = _pose_setup()
+    servoed = [9, 10]
+    ctrl = asap.ShapeController(rest, servoed, rig, feature=feature)
+    state = rig.state(rest) + np.array([[0.05, -0.1, 0.6]])
+    anchors = rest[list(rig.anchored)]
+    plant.equilibrium(rig.place(state, anchors, ctrl.grip_lengths))
+    J = plant_jacobian(plant, ctrl, state)
+    q0 = plant.shape.copy()
+
+    def features(q):
+        return ctrl.features.error(
+            q[servoed],
+            ctrl.features.check_target(np.zeros(3) if feature == "pose" else q0[servoed]),
+        )
+
+    def difference(a, b):
+        d = a - b
+        if feature == "pose":
+            d[2] = asap.wrap_angle(a[2] - b[2])
+        return d
+
+    Jfd = asap.fd_equilibrium_jacobian(
+        plant,
+        q0,
+        state.ravel(),
+        lambda x: rig.place(x.reshape(1, 3), anchors, ctrl.grip_lengths),
+        features,
+        h=1e-6,
+        difference=difference,
+    )
+    np.testing.assert_allclose(J, Jfd, atol=1e-6 * np.abs(Jfd).max())
+
+
+def test_on_the_asap_plant_the_offline_law_is_exact_everywhere():
+    # the ASAP rod's Jacobian is the model's own: every rate is 1 at every point of any path
+    n = 16
+    rest = asap.arc_rod(n, 1.0, -1.0)
+    for rig, servoed in ((asap.Rig.both_ends(n), [5, 10]), (asap.Rig.clamped(n), [7])):
+        plant = asap.ASAPRod(rest, rig)
+        ctrl = asap.ShapeController(rest, servoed, rig)
+        start = rig.state(rest)
+        goal = start + (
+            np.array([[0.1, -0.2], [0.05, 0.1]]) if rig.law == 11 else np.array([[0.1, 0.1, 1.2]])
+        )
+        rep = path_report(plant, ctrl, start, goal, points=7)
+        np.testing.assert_allclose(rep.rates, 1.0, atol=1e-9)
+        assert rep.stable and rep.worst == pytest.approx(1.0) and rep.unstable_fraction == 0.0
+
+
+def test_path_report_on_the_arap_rod_follows_the_drive():
+    rest, rig, plant = _pose_setup(n=24)
+    ctrl = asap.ShapeController(rest, [12, 18], rig)
+    start = rig.state(rest)
+    goal = start + np.array([[-0.1, 0.1, 0.9]])
+    rep = path_report(plant, ctrl, start, goal, points=9)
+    assert rep.rates.shape == (9, 3) and rep.states.shape == (9, 1, 3) and rep.converged.all()
+    np.testing.assert_allclose(rep.states[-1], goal)
+    np.testing.assert_allclose(rig.state(plant.shape), goal, atol=1e-12)  # left at the goal
+    # each point's rates are those of the plant's Jacobian at that point's equilibrium
+    plant.shape = rep.shapes[4]
+    plant.equilibrium(rig.place(rep.states[4], rest[list(rig.anchored)], ctrl.grip_lengths))
+    Jm = ctrl.jacobian(rep.states[4], rep.shapes[4][[12, 18]])
+    np.testing.assert_allclose(
+        rep.rates[4], convergence_rates(plant_jacobian(plant, ctrl), Jm), atol=1e-9
+    )
+    np.testing.assert_allclose(rep.s_min[4], asap.triad_scales(rep.shapes[4], rest).min())
+    assert 0 < rep.condition.min() <= 1.0
+
+
+def _fd_gradient(energy, q, rest, h=1e-7):
+    g = np.zeros(q.size)
+    x = q.ravel()
+    for j in range(x.size):
+        e = np.zeros(x.size)
+        e[j] = h
+        g[j] = (energy((x + e).reshape(-1, 2), rest) - energy((x - e).reshape(-1, 2), rest)) / (
+            2 * h
+        )
+    return g.reshape(-1, 2)
+
+
+def test_gradient_angles_against_finite_differences_of_the_energies():
+    # a rigid rotation of the rest shape: ARAP's gradient vanishes (NaN angle), ASAP's too
+    rest = asap.arc_rod(12, 1.0, 0.5)
+    c, s_ = np.cos(0.7), np.sin(0.7)
+    assert np.all(np.isnan(gradient_angles(rest @ np.array([[c, s_], [-s_, c]]) + 3.0, rest)))
+    # a uniform arc of a straight rod: at the interior nodes the node totals point opposite ways
+    # (each triad's own angle stays below 90 degrees; their sums need not)
+    rest = asap.straight_rod(15, 1.0)
+    q = asap.arc_rod(15, 1.0, 0.4)
+    gR, gH = _fd_gradient(asap.arap_energy, q, rest), _fd_gradient(asap.asap_energy, q, rest)
+    cos = np.einsum("ij,ij->i", gR, gH) / (np.hypot(*gR.T) * np.hypot(*gH.T))
+    ang = gradient_angles(q, rest)
+    np.testing.assert_allclose(np.cos(ang), cos, atol=1e-4)
+    assert np.all(ang[3:-3] > np.pi / 2) and np.all(ang[[0, -1]] < np.pi / 2)
+    assert np.all(np.isnan(gradient_angles(rest, rest)))  # both gradients vanish at rest
