@@ -49,7 +49,7 @@ MAX_TASK_STRAIN = 0.005
 #: Sideways deviation [m] of a task's rest shape from its nominal arc (see :func:`asap.imperfect_rest`).
 IMPERFECTION = 1e-6
 #: Draws :func:`generate_tasks` may reject per task before it gives up.
-MAX_DRAWS_PER_TASK = 200
+MAX_DRAWS_PER_TASK = 50
 
 
 def _default_loop() -> LoopSettings:

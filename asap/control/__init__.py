@@ -1,11 +1,13 @@
 """Shape controllers: the law ``v = -K J^+ e`` of eqs. (11) and (13) and its Jacobian sources."""
 
-from .law import JacobianSource, OfflineStep, ShapeController
+from .inverse import DAMPING, damped_pinv
+from .law import JacobianSource, OfflineStep, ShapeController, limit_command
 from .registry import CONTROLLERS, make_controller
 from .sources import Broyden, DiminishingRigidity, OfflineASAP, OnlineARAP, Oracle
 
 __all__ = [
     "CONTROLLERS",
+    "DAMPING",
     "Broyden",
     "DiminishingRigidity",
     "JacobianSource",
@@ -14,5 +16,7 @@ __all__ = [
     "OnlineARAP",
     "Oracle",
     "ShapeController",
+    "damped_pinv",
+    "limit_command",
     "make_controller",
 ]

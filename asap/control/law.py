@@ -19,12 +19,21 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_array, as_nodes, as_points, as_rest, frozen
+from .._checks import (
+    as_array,
+    as_nodes,
+    as_optional_positive,
+    as_points,
+    as_positive,
+    as_rest,
+    frozen,
+)
 from ..features import Feature, Points, Positions, make_feature
 from ..jacobian import gripper_poses_jacobian
 from ..rig import Rig
+from .inverse import DAMPING, damped_pinv
 
-__all__ = ["JacobianSource", "ShapeController"]
+__all__ = ["JacobianSource", "ShapeController", "limit_command"]
 
 _F64 = np.dtype(float)
 _ND = np.ndarray
@@ -40,8 +49,7 @@ class JacobianSource(Protocol):
     ``[x, y, beta]`` (law (13)). A source may also have
 
     * ``observe(shape, gripper_state)``: called by :func:`asap.simulate` every
-      step with the (noisy, delayed) sensed full shape and the grippers' state;
-    * ``solve(e, gripper_state)``: a faster ``J^+ e`` for the plain position feature.
+      step with the (noisy, delayed) sensed full shape and the grippers' state.
 
     ``constant`` says the Jacobian never changes (the law then forms ``-K J^+``
     once); ``senses_whole_rod`` says the source needs every node measured at
@@ -91,11 +99,37 @@ def _gain_matrix(gain: object, size: int, what: str) -> NDArray[np.float64]:
     return g
 
 
-def _pinv_apply(J: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """``J^+ e`` through one thin SVD (same cut-off as ``numpy.linalg.pinv``)."""
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    keep = s > 1e-15 * max(J.shape) * s[0] if s.size else s > 0
-    return Vt[keep].T @ ((U[:, keep].T @ e) / s[keep])
+def limit_command(
+    v: NDArray[np.float64], max_speed: float | None, max_rate: float | None
+) -> NDArray[np.float64]:
+    """Scale a command down, one factor for all grippers, to the robot's speed limits.
+
+    No gripper exceeds ``max_speed`` (linear) or ``max_rate`` (angular, pose
+    grippers); the direction of the commanded motion, that is of ``J^+ e`` in
+    laws (11) and (13), is kept.
+
+    Parameters
+    ----------
+    v : numpy.ndarray
+        ``(n_g, 2)`` or ``(n_e, 3)`` command.
+    max_speed, max_rate : float or None
+        The limits [m/s, rad/s]; None for none.
+
+    Returns
+    -------
+    numpy.ndarray
+        The scaled command.
+    """
+    scale = 1.0
+    if max_speed is not None:
+        sp = float(np.hypot(v[:, 0], v[:, 1]).max(initial=0.0))
+        if sp > max_speed:
+            scale = min(scale, max_speed / sp)
+    if max_rate is not None and v.shape[1] == 3:
+        rate = float(np.abs(v[:, 2]).max(initial=0.0))
+        if rate > max_rate:
+            scale = min(scale, max_rate / rate)
+    return v * scale
 
 
 class ShapeController:
@@ -138,6 +172,15 @@ class ShapeController:
     source : JacobianSource, optional
         Where the Jacobian comes from (:mod:`asap.control.sources`); default the
         offline ASAP Jacobian :class:`asap.control.OfflineASAP`.
+    damping : float, optional
+        The singularity-robust inverse's relative threshold
+        (:func:`asap.control.inverse.damped_pinv`): singular values of J below
+        ``damping * sigma_max`` are damped, so commands stay bounded and
+        continuous through singularities; above it the law is exactly ``J^+``.
+        0 gives the plain pseudo-inverse.
+    max_speed, max_rate : float, optional
+        Speed limits of the command [m/s, rad/s] (:func:`limit_command`: the whole
+        command is scaled down, its direction kept).
 
     Raises
     ------
@@ -167,6 +210,9 @@ class ShapeController:
         feature: str = "position",
         weights: ArrayLike | None = None,
         source: JacobianSource | None = None,
+        damping: float = DAMPING,
+        max_speed: float | None = None,
+        max_rate: float | None = None,
     ) -> None:
         rig = _rig_from(rig, gripped, grippers, anchored, closed)
         c = as_rest(rest, rig.closed)
@@ -189,9 +235,19 @@ class ShapeController:
                 f"servoed {self._servoed}"
             )
         self._source = source
+        self._damping = as_positive(damping, "damping", allow_zero=True)
+        if self._damping >= 1:
+            raise ValueError(
+                f"damping is a fraction of the largest singular value: use [0, 1), got {damping!r}"
+            )
+        self._max_speed = as_optional_positive(max_speed, "max_speed")
+        self._max_rate = as_optional_positive(max_rate, "max_rate")
         self._kpinv: NDArray[np.float64] | None = None
+        self._kpinv_condition = float("nan")
+        self._condition: float | None = float("nan")
+        self._condition_state = None
         self._step = (
-            OfflineStep.build(source, self._feature, self._gain)
+            OfflineStep.build(source, self._feature, self._gain, self._damping)
             if isinstance(self._feature, Positions)
             else None
         )
@@ -270,6 +326,23 @@ class ShapeController:
         if J is None:
             raise AttributeError(f"the {type(self._source).__name__} source has no constant J_sg")
         return J
+
+    @property
+    def damping(self) -> float:
+        """Relative threshold of the singularity-robust inverse (0: plain pseudo-inverse)."""
+        return self._damping
+
+    @property
+    def last_condition(self) -> float:
+        """``sigma_min / sigma_max`` of the Jacobian the last :meth:`velocity` call inverted.
+
+        Below :attr:`damping` the command was damped. NaN before the first call.
+        """
+        if self._condition is None:  # the lean step ran: computed on request
+            J = self.jacobian(self._condition_state)
+            s = np.linalg.svd(J, compute_uv=False)
+            self._condition = float(s[-1] / s[0]) if s[0] > 0 else 0.0
+        return self._condition
 
     @property
     def sensed_nodes(self) -> int:
@@ -372,19 +445,27 @@ class ShapeController:
         if step is not None:
             v = step(q_s, q_sd, gripper_poses)
             if v is not None:
-                return v
+                if step.law == 11:
+                    self._condition = step.condition
+                else:
+                    self._condition, self._condition_state = None, gripper_poses
+                return self._limit(v)
         e = self.error(q_s, q_sd)
         if self._source.constant and isinstance(self._feature, (Positions, Points)):
-            if self._kpinv is None:
-                self._kpinv = -self._gain @ np.linalg.pinv(
-                    self.jacobian()
-                )  # law (11)'s constant matrix
+            if self._kpinv is None:  # law (11)'s constant matrix -K J^#
+                P, self._kpinv_condition = damped_pinv(self.jacobian(), self._damping)
+                self._kpinv = -self._gain @ P
             v = self._kpinv @ e
-        elif isinstance(self._feature, Positions) and hasattr(self._source, "solve"):
-            v = -self._gain @ self._source.solve(e, self._state(gripper_poses))
+            self._condition = self._kpinv_condition
         else:
-            v = -self._gain @ (np.linalg.pinv(self.jacobian(gripper_poses, q_s)) @ e)
-        return v.reshape(-1, self._rig.gripper_dof)
+            P, self._condition = damped_pinv(self.jacobian(gripper_poses, q_s), self._damping)
+            v = -self._gain @ (P @ e)
+        return self._limit(v.reshape(-1, self._rig.gripper_dof))
+
+    def _limit(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self._max_speed is None and self._max_rate is None:
+            return v
+        return limit_command(v, self._max_speed, self._max_rate)
 
     def __repr__(self) -> str:
         return (
@@ -431,7 +512,8 @@ class OfflineStep:
     rank deficiency) returns None, and the fully checked path runs, with the
     same result.
 
-    Law (11): ``v = (-K J_sg^+) e_s``, one constant matrix.
+    Law (11): ``v = (-K J_sg^#) e_s``, one constant matrix (``J^#`` of
+    :func:`asap.control.inverse.damped_pinv`: ``J^+`` unless J_sg is singular).
 
     Law (13), one gripper and a scalar gain k: J_sp(beta) = [T | r(beta)]
     (eq. (12)), whose translation columns ``T = J1 + J2`` are constant and whose
@@ -441,13 +523,15 @@ class OfflineStep:
     - cos(beta) b'``, the rotation is ``w = r'.e / r'.r'`` and the translation
     ``T^+ (e - r w)``. One constant 4 x m matrix ``F = -k [T^+; a'^T; b'^T]`` applied
     to e, and a few scalars, give ``-k J_sp^+ e`` (exactly, when J_sp has full column
-    rank, which the test ``r'.r' > 1e-12 (a.a + b.b)`` guards; below it the
-    checked path runs).
+    rank). It runs only when a closed-form bound guarantees that J_sp's condition
+    number is below ``1 / damping``; otherwise the checked path measures it and damps
+    the inverse if it must.
     """
 
     law: int
     shape: tuple[int, int]
     F: NDArray[np.float64]
+    condition: float = float("nan")
     pa0: float = 0.0
     pa1: float = 0.0
     pb0: float = 0.0
@@ -455,11 +539,20 @@ class OfflineStep:
     aa: float = 0.0
     ab2: float = 0.0
     bb: float = 0.0
-    tol: float = 0.0
+    det_tt: float = 0.0
+    tr_tt: float = 0.0
+    aa_full: float = 0.0
+    ab2_full: float = 0.0
+    bb_full: float = 0.0
+    eps2: float = 0.0
 
     @classmethod
     def build(
-        cls, source: JacobianSource, feature: Feature, gain: NDArray[np.float64]
+        cls,
+        source: JacobianSource,
+        feature: Feature,
+        gain: NDArray[np.float64],
+        damping: float = DAMPING,
     ) -> OfflineStep | None:
         """The step for the offline ASAP source and the position feature (None if not applicable)."""
         J_sg = getattr(source, "J_sg", None)
@@ -468,8 +561,11 @@ class OfflineStep:
         rig = source.rig
         shape = (len(source.servoed), 2)
         if rig.law == 11:
-            K = -gain @ np.linalg.pinv(J_sg)
-            return cls(11, shape, frozen(K.reshape(-1, 2, K.shape[1])))  # K.dot(e): (n_g, 2)
+            P, condition = damped_pinv(J_sg, damping)
+            K = -gain @ P
+            return cls(
+                11, shape, frozen(K.reshape(-1, 2, K.shape[1])), condition
+            )  # K.dot(e): (n_g, 2)
         if (
             rig.n_grippers != 1
             or J_sg.shape[0] < 3
@@ -489,9 +585,12 @@ class OfflineStep:
         a1, b1 = a - T @ pa, b - T @ pb  # the parts orthogonal to range(T)
         # the gain is folded in: F e = -k [T^+ e; a'.e; b'.e], so w below is -k times the rotation
         F = np.ascontiguousarray(-k * np.vstack([Tp, a1, b1]))
+        TT = T.T @ T
         return cls(
-            13, shape, frozen(F), float(pa[0]), float(pa[1]), float(pb[0]), float(pb[1]),
-            float(a1 @ a1), 2.0 * float(a1 @ b1), float(b1 @ b1), 1e-12 * float(a @ a + b @ b),
+            13, shape, frozen(F), float("nan"), float(pa[0]), float(pa[1]), float(pb[0]), float(pb[1]),
+            float(a1 @ a1), 2.0 * float(a1 @ b1), float(b1 @ b1),
+            float(np.linalg.det(TT)), float(np.trace(TT)), float(a @ a), 2.0 * float(a @ b), float(b @ b),
+            damping * damping,
         )  # fmt: skip
 
     def __call__(
@@ -519,7 +618,11 @@ class OfflineStep:
             return None
         sn, cs = math.sin(beta), math.cos(beta)
         den = sn * sn * self.aa - sn * cs * self.ab2 + cs * cs * self.bb  # r'.r'
-        if den <= self.tol:
+        # cond(J_sp) <= 1/damping is guaranteed when det(G) >= damping^2 tr(G)^3, G = J_sp^T J_sp
+        # (det G = det(T^T T) r'.r', and lambda_min(G) >= det G / lambda_max(G)^2); otherwise the
+        # checked path measures the condition and damps if it must
+        tr = self.tr_tt + sn * sn * self.aa_full - sn * cs * self.ab2_full + cs * cs * self.bb_full
+        if not self.det_tt * den > self.eps2 * tr * tr * tr:
             return None
         w = (sn * fa - cs * fb) / den
         return np.array(

@@ -31,7 +31,6 @@ from ..geometry import S
 from ..jacobian import gripper_poses_jacobian, servo_jacobian
 from ..model import ASAPModel
 from ..rig import Rig
-from .law import _pinv_apply
 
 __all__ = ["Broyden", "DiminishingRigidity", "OfflineASAP", "OnlineARAP", "Oracle"]
 
@@ -93,29 +92,28 @@ class OfflineASAP(_Source):
         self._parts = None
 
     def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
-        """J_sg (law (11)) or ``J_sg J_gp(beta)`` (law (13)); independent of ``q_s``."""
-        return self._compose(self.J_sg, gripper_state)
+        """J_sg (law (11)) or ``J_sp = J_sg J_gp(beta)`` (law (13)); independent of ``q_s``.
 
-    def solve(self, e: NDArray[np.float64], gripper_state) -> NDArray[np.float64]:
-        """``J^+ e``; for law (13) J_sp is assembled from its constant parts.
-
-        For gripper h with node columns J1, J2 of J_sg, eq. (12) gives the
-        columns ``[J1 + J2, (l_g/2)(J1 - J2) (sin beta, -cos beta)^T]``: only the
-        rotation column depends on the gripper angle.
+        For law (13) J_sp is assembled from constant parts: for gripper h with node
+        columns J1, J2 of J_sg, eq. (12) gives the columns
+        ``[J1 + J2, (l_g/2)(J1 - J2) (sin beta, -cos beta)^T]``; only the rotation
+        column depends on the gripper angle.
         """
         if self.rig.law == 11:
-            return _pinv_apply(self.J_sg, e)
+            return self.J_sg
+        if gripper_state is None:
+            raise ValueError("law (13) needs gripper_poses, the (n_e, 3) array of [x, y, beta]")
         ne = self.rig.n_grippers
         if self._parts is None:
             J = self.J_sg.reshape(-1, ne, 2, 2)
             J1, J2 = J[:, :, 0], J[:, :, 1]
             self._parts = (J1 + J2, 0.5 * self.grip_lengths[None, :, None] * (J1 - J2))
         A, B = self._parts  # (2n_s, n_e, 2) each
-        b = gripper_state[:, 2]
+        b = np.asarray(gripper_state, dtype=float)[:, 2]
         Jsp = np.empty((A.shape[0], ne, 3))
         Jsp[:, :, :2] = A
         Jsp[:, :, 2] = B[:, :, 0] * np.sin(b) - B[:, :, 1] * np.cos(b)
-        return _pinv_apply(Jsp.reshape(A.shape[0], 3 * ne), e)
+        return Jsp.reshape(A.shape[0], 3 * ne)
 
 
 def _arc_length(rest: np.ndarray) -> np.ndarray:

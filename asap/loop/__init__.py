@@ -1,7 +1,7 @@
 """The closed loop: settings, the run itself and what it records."""
 
 from .record import Record, StagedRecord, concat_records
-from .run import LoopDiverged, Sensor, limit_command, limit_strain, simulate
+from .run import LoopDiverged, Sensor, limit_strain, simulate
 from .settings import LoopSettings
 
 __all__ = [
@@ -11,7 +11,6 @@ __all__ = [
     "Sensor",
     "StagedRecord",
     "concat_records",
-    "limit_command",
     "limit_strain",
     "simulate",
 ]

@@ -15,48 +15,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._checks import as_points
+from ..control.law import limit_command
 from ..rig import Rig
 from .record import Record
 from .settings import LoopSettings
 
-__all__ = ["LoopDiverged", "Sensor", "limit_command", "limit_strain", "simulate"]
+__all__ = ["LoopDiverged", "Sensor", "limit_strain", "simulate"]
 
 
 class LoopDiverged(RuntimeError):
     """The closed loop produced a non-finite command or gripper state."""
-
-
-def limit_command(
-    v: NDArray[np.float64], max_speed: float | None, max_rate: float | None
-) -> NDArray[np.float64]:
-    """Scale a command down, one factor for all grippers, to the robot's speed limits.
-
-    No gripper exceeds ``max_speed`` (linear) or ``max_rate`` (angular, pose
-    grippers); the direction of the commanded motion, that is of ``J^+ e`` in
-    laws (11) and (13), is kept.
-
-    Parameters
-    ----------
-    v : numpy.ndarray
-        ``(n_g, 2)`` or ``(n_e, 3)`` command.
-    max_speed, max_rate : float or None
-        The limits [m/s, rad/s]; None for none.
-
-    Returns
-    -------
-    numpy.ndarray
-        The scaled command.
-    """
-    scale = 1.0
-    if max_speed is not None:
-        sp = float(np.hypot(v[:, 0], v[:, 1]).max(initial=0.0))
-        if sp > max_speed:
-            scale = min(scale, max_speed / sp)
-    if max_rate is not None and v.shape[1] == 3:
-        rate = float(np.abs(v[:, 2]).max(initial=0.0))
-        if rate > max_rate:
-            scale = min(scale, max_rate / rate)
-    return v * scale
 
 
 class Sensor:
