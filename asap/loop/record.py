@@ -52,6 +52,10 @@ class Record:
         Whether the plant's solver converged at each step.
     compute_time : numpy.ndarray
         The controller's time per step [s].
+    condition : numpy.ndarray
+        ``sigma_min / sigma_max`` of the Jacobian the law inverted at each step
+        (:attr:`asap.ShapeController.last_condition`; below the controller's damping the
+        command was damped).
     blocked : bool
         The strain limit stopped the robot.
     """
@@ -73,6 +77,7 @@ class Record:
     weights: NDArray[np.float64] | None = None
     plant_converged: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     compute_time: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    condition: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     blocked: bool = False
 
     @property
@@ -225,6 +230,7 @@ def concat_records(records: Sequence[Record]) -> StagedRecord:
             [np.asarray(r.plant_converged, dtype=bool) for r in records]
         ),
         compute_time=np.concatenate([np.asarray(r.compute_time) for r in records]),
+        condition=np.concatenate([np.asarray(r.condition) for r in records]),
         blocked=any(r.blocked for r in records),
         stage=np.concatenate([np.full(len(r.t), k, dtype=int) for k, r in enumerate(records)]),
         stage_targets=[r.targets for r in records],

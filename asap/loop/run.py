@@ -178,6 +178,7 @@ def simulate(
         [],
     )
     ctime: list[float] = []
+    cond: list[float] = []
     s = plant.scales()
     smin.append(s.min())
     smax.append(s.max())
@@ -196,6 +197,7 @@ def simulate(
         controller.observe(seen, sensor.state(states))
         v = controller.velocity(seen[servoed], tgt, state if pose_law else None)
         ctime.append(time.perf_counter() - t0)
+        cond.append(float(getattr(controller, "last_condition", np.nan)))
         v = limit_command(v, settings.max_speed, settings.max_rate)
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(state + dt * v))):
             raise LoopDiverged(
@@ -214,6 +216,7 @@ def simulate(
                 # the force-limited robot stops here
                 q = q_prev
                 ctime.pop()
+                cond.pop()
                 blocked = True
                 break
             q, v = moved
@@ -245,5 +248,6 @@ def simulate(
         weights=controller.weights,
         plant_converged=np.array(pc, dtype=bool),
         compute_time=np.array(ctime),
+        condition=np.array(cond),
         blocked=blocked,
     )
