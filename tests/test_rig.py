@@ -106,3 +106,15 @@ def test_grip_lengths_are_given_by_the_shape_or_the_caller():
         rig.positions(pose, rest, [0.2])[:2], [[0.85, 0.0], [1.05, 0.0]], atol=1e-15
     )
     assert asap.Rig.both_ends(11).grip_lengths(rest).size == 0
+
+
+def test_a_closed_rig_makes_every_plant_a_ring():
+    # the rig's closed flag reaches the plant's triads, edges and hinges
+    phi = 2 * np.pi * np.arange(20) / 20
+    ring = 0.2 * np.c_[np.cos(phi), np.sin(phi)]
+    rig = asap.Rig.ring(20, 2)
+    for plant in (asap.ARAPRod(ring, rig), asap.ElasticRod(ring, rig), asap.ASAPRod(ring, rig)):
+        assert plant.closed
+        q = plant.equilibrium(rig.positions(rig.state(ring) + [[0.0, 0.0], [-0.005, 0.0]], ring))
+        e = np.hypot(*np.diff(q, axis=0, append=q[:1]).T) / np.hypot(*np.diff(ring, axis=0, append=ring[:1]).T)
+        assert np.abs(e - 1).max() < 0.02, type(plant).__name__  # no edge of the closed ring torn open

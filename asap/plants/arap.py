@@ -44,6 +44,7 @@ class ARAPRod(_NewtonPlant):
         max_iter: int = 100,
     ) -> None:
         super().__init__(rest, constrained, closed)
+        closed = self.closed  # a rig brings its own
         c, n = self.rest, self.n
         tri = triads(n, closed)
         cb = c[tri] - c[tri].mean(axis=1, keepdims=True)  # (m, 3, 2)

@@ -60,6 +60,7 @@ class ElasticRod(_NewtonPlant):
         max_iter: int = 200,
     ) -> None:
         super().__init__(rest, constrained, closed)
+        closed = self.closed  # a rig brings its own
         for name, val in (("EA", EA), ("EI", EI)):
             if not (np.isfinite(val) and val > 0):
                 raise ValueError(f"{name} must be positive and finite, got {val!r}")

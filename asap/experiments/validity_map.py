@@ -1,0 +1,301 @@
+"""Where the offline Jacobian works: maps of the local convergence rates, and closed loops to check them.
+
+For a grasp, servoed nodes and a target produced by moving the grippers of the
+plant itself along a straight gripper path from rest, :func:`asap.validity.path_report`
+gives the smallest real part of the convergence rates of ``v = -K J^+ e``
+(J the constant ASAP Jacobian of eq. (9) composed with eq. (12)) along that
+path. A **map** is that number over a grid of targets (how far the grippers
+moved and turned); a **case** is one target, checked by running the closed
+loop on the same plant. The set-ups:
+
+* ``"ends"``: position grippers at the two end nodes (law (11)), the paper's simulation;
+* ``"clamp"``: nodes 0, 1 clamped and a pose gripper at the other end (law (13)),
+  the paper's robot experiments;
+* ``"interior"``: position grippers at two interior nodes, the ends free;
+* ``"ring"`` and ``"ring-pose"``: a closed ring held at two opposite places by
+  position grippers (law (11)) or pose grippers (law (13)).
+
+Every rod has ``N = 40`` nodes and length 1 m, like the benchmark's, and rests a
+micrometre off its nominal shape (:func:`asap.imperfect_rest`). The plants: the
+ARAP rod, the elastic rod (``EA = 4e5 N, EI = 1 N m^2``) and the same elastic
+rod under its own weight (``WEIGHT`` N/m along -y).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..control import ShapeController
+from ..geometry import imperfect_rest, rod_length, straight_rod
+from ..loop import LoopSettings, simulate
+from ..plants import ARAPRod, ElasticRod, PlantError
+from ..rig import Rig
+from ..validity import convergence_rates, gradient_angles, path_report, plant_jacobian
+
+__all__ = [
+    "LOOP",
+    "LENGTH",
+    "MAX_STRAIN",
+    "N",
+    "PLANTS",
+    "SETUPS",
+    "WEIGHT",
+    "Case",
+    "Setup",
+    "goal_state",
+    "make_plant",
+    "map_cell",
+    "rest_shape",
+    "run_case",
+    "sample_cases",
+]
+
+N = 40
+"""Nodes of every rod."""
+LENGTH = 1.0
+"""Length of every rod [m]."""
+EA, EI = 4e5, 1.0
+"""Stretching [N] and bending [N m^2] stiffness of the elastic rod (the benchmark's)."""
+WEIGHT = 0.5
+"""Weight per unit length [N/m] of the elastic rod under gravity: a 1 m cantilever sags by w L^4 / 8 EI = 6 cm."""
+PLANTS = ("arap", "elastic", "elastic-gravity")
+MAX_STRAIN = 0.005
+"""A target whose goal shape strains an edge by more than this is not a shape-servoing task (as in the benchmark)."""
+LOOP = LoopSettings(dt=0.1, steps=2000, tol=1e-3, max_speed=0.1, max_rate=0.5)
+"""The closed loops of the check: the benchmark's period, speed limits and success tolerance, a budget of
+2000 steps (200 s: long enough that a slow but stable loop arrives) and no strain limit (the question is
+the Jacobian's, not the robot's force limit)."""
+
+
+@dataclass(frozen=True)
+class Setup:
+    """A grasp and the two axes of its map of targets.
+
+    ``axes`` names the two numbers that place the grippers' goal relative to
+    their rest state (:func:`goal_state`), ``ranges`` their extent on the map.
+    """
+
+    name: str
+    rig: Rig
+    axes: tuple[str, str]
+    ranges: tuple[tuple[float, float], tuple[float, float]]
+    servoed_pool: tuple[int, ...]
+
+    @property
+    def closed(self) -> bool:
+        return self.rig.closed
+
+
+def _open_pool(held: Sequence[int], margin: int = 3) -> tuple[int, ...]:
+    return tuple(i for i in range(N) if all(abs(i - h) >= margin for h in held))
+
+
+SETUPS: dict[str, Setup] = {
+    "ends": Setup(
+        "ends", Rig.both_ends(N), ("push dx [m]", "lift dy [m]"), ((-0.5, 0.0), (-0.4, 0.4)),
+        _open_pool((0, N - 1)),
+    ),
+    "clamp": Setup(
+        "clamp", Rig.clamped(N), ("turn [rad]", "lift dy [m]"), ((-1.6, 1.6), (-0.3, 0.3)),
+        _open_pool((0, 1, N - 2, N - 1)),
+    ),
+    "interior": Setup(
+        "interior", Rig(gripped=(10, 29)), ("push dx [m]", "lift dy [m]"), ((-0.2, 0.1), (-0.2, 0.2)),
+        _open_pool((10, 29), margin=2),
+    ),
+    "ring": Setup(
+        "ring", Rig.ring(N, 2), ("squeeze [m]", "shear [m]"), ((-0.15, 0.05), (-0.1, 0.1)),
+        tuple(i for i in range(N) if min(abs(i - 0), abs(i - N), abs(i - 20)) >= 3),
+    ),
+    "ring-pose": Setup(
+        "ring-pose", Rig.ring(N, 2, pose=True), ("squeeze [m]", "turn [rad]"), ((-0.15, 0.05), (-1.0, 1.0)),
+        tuple(i for i in range(N) if min(abs(i - 0), abs(i - N), abs(i - 20), abs(i - 21)) >= 3),
+    ),
+}  # fmt: skip
+"""The set-ups of the map (see the module docstring)."""
+
+
+def rest_shape(setup: Setup | str) -> NDArray[np.float64]:
+    """The rest shape of a set-up: a straight rod along +x, or a circle for a ring (both 1 m long)."""
+    setup = SETUPS[setup] if isinstance(setup, str) else setup
+    if setup.closed:
+        phi = 2 * np.pi * np.arange(N) / N
+        radial = np.c_[np.cos(phi), np.sin(phi)]
+        offset = 1e-6 * np.random.default_rng(0).standard_normal(N)  # a micrometre off the circle
+        return (LENGTH / (2 * np.pi) + offset)[:, None] * radial
+    return imperfect_rest(straight_rod(N, LENGTH))
+
+
+def make_plant(kind: str, rest: NDArray[np.float64], rig: Rig):
+    """The plant by name: ``"arap"``, ``"elastic"`` or ``"elastic-gravity"`` (the elastic rod under its weight)."""
+    if kind == "arap":
+        return ARAPRod(rest, rig)
+    if kind == "elastic":
+        return ElasticRod(rest, rig, EA=EA, EI=EI)
+    if kind == "elastic-gravity":
+        return ElasticRod(rest, rig, EA=EA, EI=EI, weight=WEIGHT)
+    raise ValueError(f"unknown plant {kind!r}: use one of {', '.join(PLANTS)}")
+
+
+def goal_state(setup: Setup | str, u: float, v: float) -> NDArray[np.float64]:
+    """The grippers' goal for the map point ``(u, v)`` of a set-up (its :attr:`Setup.axes`).
+
+    ``ends`` and ``interior``: the second gripper moves by ``(u, v)``; ``clamp``:
+    the pose gripper turns by ``u`` and moves by ``v`` sideways (and 0.1 m towards
+    the clamp, so that turning bends the rod); ``ring``: the second gripper moves
+    radially by ``u`` (negative: squeeze) and tangentially by ``v``; ``ring-pose``:
+    radially by ``u`` and turns by ``v``.
+    """
+    setup = SETUPS[setup] if isinstance(setup, str) else setup
+    rest = rest_shape(setup)
+    start = setup.rig.state(rest)
+    goal = start.copy()
+    if setup.name in ("ends", "interior"):
+        goal[1] += (u, v)
+    elif setup.name == "clamp":
+        goal[0] += (-0.1, v, u)
+    else:
+        centre = goal[1, :2]
+        radial = centre / np.linalg.norm(centre)
+        goal[1, :2] += u * radial
+        if setup.name == "ring":
+            goal[1, :2] += v * np.array([-radial[1], radial[0]])
+        else:
+            goal[1, 2] += v
+    return goal
+
+
+def _strain(q: NDArray[np.float64], rest: NDArray[np.float64], closed: bool) -> float:
+    if closed:
+        e, e0 = np.diff(q, axis=0, append=q[:1]), np.diff(rest, axis=0, append=rest[:1])
+    else:
+        e, e0 = np.diff(q, axis=0), np.diff(rest, axis=0)
+    return float(np.abs(np.hypot(*e.T) / np.hypot(*e0.T) - 1.0).max())
+
+
+def map_cell(
+    plant_kind: str, setup: Setup | str, servoed: Sequence[int], u: float, v: float, points: int = 21
+) -> dict:
+    """One point of a map: the path report of the straight gripper path to the goal ``(u, v)``.
+
+    Returns a dict with ``worst`` (smallest real part of the rates along the
+    path), ``goal_rate`` (at the goal), ``unstable_fraction``, ``s_min`` (the
+    smallest triad scale s_k, eq. (14), along the path), ``alpha_max`` (the
+    largest angle between the ARAP and ASAP node gradients along the path,
+    :func:`asap.validity.gradient_angles`), ``cond_min`` (the model Jacobian's
+    smallest ``sigma_min / sigma_max``), ``strain`` (the goal shape's largest
+    edge strain), ``valid`` (the plant settled everywhere and the goal strains
+    the rod by at most :data:`MAX_STRAIN`) and ``targets`` (the servoed nodes'
+    positions at the goal).
+    """
+    setup = SETUPS[setup] if isinstance(setup, str) else setup
+    rest = rest_shape(setup)
+    rig = setup.rig
+    plant = make_plant(plant_kind, rest, rig)
+    ctrl = ShapeController(rest, list(servoed), rig)
+    start = rig.state(rest)
+    try:
+        rep = path_report(plant, ctrl, start, goal_state(setup, u, v), points=points)
+    except (PlantError, ValueError) as exc:
+        return dict(valid=False, reason=str(exc)[:200])
+    alpha = np.nanmax([np.nanmax(gradient_angles(q, rest, rig.closed)) for q in rep.shapes[1:]])
+    strain = _strain(rep.shapes[-1], rest, rig.closed)
+    valid = bool(rep.converged.all() and strain <= MAX_STRAIN)
+    return dict(
+        valid=valid,
+        worst=rep.worst,
+        goal_rate=float(rep.min_rate[-1]),
+        unstable_fraction=rep.unstable_fraction,
+        s_min=float(rep.s_min.min()),
+        s_max=float(rep.s_max.max()),
+        alpha_max=float(alpha),
+        cond_min=float(rep.condition.min()),
+        strain=strain,
+        targets=rep.shapes[-1][list(servoed)].tolist(),
+        goal=rep.states[-1].tolist(),
+    )
+
+
+@dataclass(frozen=True)
+class Case:
+    """One checked target: a set-up, servoed nodes and a map point."""
+
+    id: int
+    setup: str
+    servoed: tuple[int, ...]
+    u: float
+    v: float
+
+
+def sample_cases(count: int, seed: int = 0) -> list[Case]:
+    """``count`` cases spread evenly over the set-ups, their servoed pools and their maps.
+
+    Set-ups in turn; 1 to 3 servoed nodes drawn from the set-up's pool (at least
+    3 nodes apart); ``(u, v)`` uniform over the set-up's map ranges.
+    ``numpy.random.default_rng(seed)``.
+    """
+    rng = np.random.default_rng(seed)
+    names = list(SETUPS)
+    out: list[Case] = []
+    while len(out) < count:
+        name = names[len(out) % len(names)]
+        st = SETUPS[name]
+        k = int(rng.integers(1, 4))
+        sv = sorted(int(i) for i in rng.choice(st.servoed_pool, size=k, replace=False))
+        if len(sv) > 1 and min(np.diff(sv)) < 3:
+            continue
+        (a, b), (c, d) = st.ranges
+        out.append(Case(len(out), name, tuple(sv), float(rng.uniform(a, b)), float(rng.uniform(c, d))))
+    return out
+
+
+def run_case(plant_kind: str, case: Case, loop: LoopSettings = LOOP, every: int = 20) -> dict:
+    """Predict a case from its map cell and check it in closed loop on the same plant.
+
+    The closed loop starts from the plant's equilibrium at the rest gripper
+    state and servoes the targets of :func:`map_cell` with the offline ASAP
+    controller. Also records the rates along the closed loop's own path (every
+    ``every`` steps: a diagnostic, not a prediction).
+    """
+    cell = map_cell(plant_kind, case.setup, case.servoed, case.u, case.v)
+    out = {**asdict(case), "plant": plant_kind, **{k: v for k, v in cell.items() if k not in ("targets", "goal")}}
+    if not cell["valid"]:
+        return out
+    setup = SETUPS[case.setup]
+    rest = rest_shape(setup)
+    rig = setup.rig
+    plant = make_plant(plant_kind, rest, rig)
+    ctrl = ShapeController(rest, list(case.servoed), rig)
+    try:
+        rec = simulate(ctrl, plant, np.asarray(cell["targets"]), loop)
+    except PlantError as exc:
+        out.update(run_ok=False, reason=str(exc)[:200])
+        return out
+    own = []
+    probe = make_plant(plant_kind, rest, rig)
+    anchors = rest[list(rig.anchored)]
+    for k in range(0, len(rec.shapes), every):
+        probe.shape = rec.shapes[k]
+        try:
+            placed = rig.place(rec.grippers[k], anchors, ctrl.grip_lengths)
+            perm = rig.order_for(probe.constrained)
+            probe.equilibrium(placed if perm is None else placed[perm])
+            st = rec.grippers[k]
+            Jm = ctrl.jacobian(st if rig.law == 13 else None)
+            own.append(float(convergence_rates(plant_jacobian(probe, ctrl, st), Jm).real.min()))
+        except PlantError:
+            continue
+    out.update(
+        run_ok=True,
+        converged=bool(rec.converged),
+        steps=rec.steps,
+        final_error=float(rec.point_errors()[-1].max()),
+        max_length=float(rec.length.max() / rod_length(rest, rig.closed)),
+        run_cond_min=float(np.nanmin(rec.condition)) if rec.steps else float("nan"),
+        own_worst=float(min(own)) if own else float("nan"),
+    )
+    return out
