@@ -108,11 +108,11 @@ SETUPS: dict[str, Setup] = {
         _open_pool((10, 29), margin=2),
     ),
     "ring": Setup(
-        "ring", Rig.ring(N, 2), ("squeeze [m]", "shear [m]"), ((-0.15, 0.05), (-0.1, 0.1)),
+        "ring", Rig.ring(N, 2), ("squeeze [m]", "shear [m]"), ((-0.08, 0.0), (-0.06, 0.06)),
         tuple(i for i in range(N) if min(abs(i - 0), abs(i - N), abs(i - 20)) >= 3),
     ),
     "ring-pose": Setup(
-        "ring-pose", Rig.ring(N, 2, pose=True), ("squeeze [m]", "turn [rad]"), ((-0.15, 0.05), (-1.0, 1.0)),
+        "ring-pose", Rig.ring(N, 2, pose=True), ("squeeze [m]", "turn [rad]"), ((-0.08, 0.0), (-0.8, 0.8)),
         tuple(i for i in range(N) if min(abs(i - 0), abs(i - N), abs(i - 20), abs(i - 21)) >= 3),
     ),
 }  # fmt: skip

@@ -1,0 +1,312 @@
+"""Where to grip: choosing a grasp offline with the convergence criterion of :mod:`asap.validity`.
+
+The paper names it as future work: "exploring the use of our formulation to
+find suitable grasping points for a given shape control task". Given only the
+rest shape, the servoed nodes and their targets, :func:`choose_grasp` scores
+every candidate grasp with two offline models of the rod and returns the best:
+
+1. the ASAP model (eqs. (1)-(3)): its equilibrium is linear in the held
+   positions, so the gripper positions that put the servoed nodes nearest their
+   targets are one least-squares solve (law (11)): a starting guess (for a
+   straight rod and two position grippers every grasp reaches the same
+   similarities of the rest shape, so this alone cannot rank grasps);
+2. an ARAP model of the rod (:class:`asap.ARAPRod`, a model evaluated offline,
+   not the plant): the gripper state that reaches the targets on it (Gauss–Newton
+   from the ASAP answer), and the smallest real part of the convergence rates of
+   the offline law along the straight gripper path from rest to that state
+   (:func:`asap.validity.path_report`).
+
+The score is that worst rate; a grasp whose ARAP model cannot reach the targets
+scores minus infinity. Nothing is run on the plant.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._checks import as_count, as_nodes, as_points, as_rest
+from .control import ShapeController
+from .jacobian import servo_jacobian
+from .model import ASAPModel
+from .plants import ARAPRod, PlantError
+from .rig import Rig
+from .validity import path_report, plant_jacobian
+
+__all__ = ["GraspScore", "choose_grasp", "score_grasps"]
+
+#: Targets farther than this [m] from what a grasp's ARAP model reaches make it unusable (a tenth of
+#: the success tolerance: a grasp that only nearly reaches them leaves the loop stalled at millimetres).
+REACH_TOL = 1e-4
+
+
+@dataclass(frozen=True)
+class GraspScore:
+    """How good one candidate grasp is for a task (see :func:`score_grasps`).
+
+    ``score`` is the worst convergence rate along the path (minus infinity if
+    unreachable), ``residual`` the distance [m] the ARAP model leaves between the
+    servoed nodes and their targets, ``asap_residual`` the ASAP model's.
+    """
+
+    rig: Rig
+    score: float
+    residual: float
+    asap_residual: float
+
+
+def _candidates(n: int, servoed: list[int], kind: str, count: int, anchored: tuple[int, ...], stride: int):
+    taken = set(servoed) | set(anchored)
+    if kind == "position":
+        nodes = [i for i in range(0, n, stride) if i not in taken]
+        if n - 1 not in nodes and n - 1 not in taken:
+            nodes.append(n - 1)
+        for combo in itertools.combinations(nodes, count):
+            yield Rig(gripped=combo, anchored=anchored)
+    else:
+        pairs = [(i, i + 1) for i in range(0, n - 1, stride) if i not in taken and i + 1 not in taken]
+        if (n - 2, n - 1) not in pairs and not ({n - 2, n - 1} & taken):
+            pairs.append((n - 2, n - 1))
+        for combo in itertools.combinations(pairs, count):
+            if len({k for p in combo for k in p}) == 2 * count:
+                yield Rig(grippers=combo, anchored=anchored)
+
+
+def _asap_reach(model: ASAPModel, rig: Rig, servoed: list[int], targets: NDArray[np.float64], rest):
+    """Least-squares held positions under the ASAP model (law (11)); for pose grippers the rest poses."""
+    if rig.law == 13:
+        state = rig.state(rest)
+        J = servo_jacobian(model, list(rig.constrained), servoed)
+        q = J @ rest[list(rig.constrained)].ravel()
+        return state, float(np.abs(q - targets.ravel()).max())
+    J = servo_jacobian(model, list(rig.constrained), servoed)
+    ng = 2 * len(rig.held)
+    Jg, Ja = J[:, :ng], J[:, ng:]
+    anchors = rest[list(rig.anchored)].ravel()
+    rhs = targets.ravel() - (Ja @ anchors if anchors.size else 0.0)
+    x, *_ = np.linalg.lstsq(Jg, rhs, rcond=None)
+    resid = Jg @ x - rhs
+    return x.reshape(-1, 2), float(np.abs(resid).max())
+
+
+def _arap_reach(plant: ARAPRod, ctrl: ShapeController, servoed: list[int], targets, start_state, iterations: int):
+    """Gauss–Newton on the ARAP model from ``start_state``: the state nearest the targets."""
+    rig = ctrl.rig
+    rest = plant.rest
+    anchors = rest[list(rig.anchored)]
+    lengths = ctrl.grip_lengths
+    perm = rig.order_for(plant.constrained)
+    state = np.array(start_state, dtype=float)
+    best = (np.inf, state)
+    rest_state = rig.state(rest)
+    # approach the start along the straight path (a warm start for the solver)
+    for t in (0.5, 1.0):
+        placed = rig.place((1 - t) * rest_state + t * state, anchors, lengths)
+        plant.equilibrium(placed if perm is None else placed[perm])
+    for _ in range(iterations):
+        placed = rig.place(state, anchors, lengths)
+        q = plant.equilibrium(placed if perm is None else placed[perm])
+        r = (q[servoed] - targets).ravel()
+        err = float(np.abs(r).max())
+        if err < best[0]:
+            best = (err, state.copy())
+        if err < 1e-9:
+            break
+        J = plant_jacobian(plant, ctrl, state)
+        step, *_ = np.linalg.lstsq(J, -r, rcond=None)
+        scale = min(1.0, 0.1 / max(float(np.abs(step).max()), 1e-300))  # at most 10 cm / 0.1 rad
+        state = state + scale * step.reshape(state.shape)
+    return best[1], best[0]
+
+
+def _score(c, rig: Rig, sv: list[int], tg, model: ASAPModel, iterations: int, points: int) -> GraspScore:
+    state, asap_res = _asap_reach(model, rig, sv, tg, c)
+    try:
+        plant = ARAPRod(c, rig)
+        ctrl = ShapeController(c, sv, rig)
+        goal, res = _arap_reach(plant, ctrl, sv, tg, state, iterations)
+        if res > REACH_TOL:
+            return GraspScore(rig, -np.inf, res, asap_res)
+        plant.reset()
+        rep = path_report(plant, ctrl, rig.state(c), goal, points=points)
+        return GraspScore(rig, rep.worst if rep.converged.all() else -np.inf, res, asap_res)
+    except (PlantError, ValueError, np.linalg.LinAlgError):
+        return GraspScore(rig, -np.inf, np.inf, asap_res)
+
+
+def score_grasps(
+    rest: ArrayLike,
+    servoed: Sequence[int],
+    targets: ArrayLike,
+    candidates: Sequence[Rig],
+    *,
+    iterations: int = 12,
+    points: int = 21,
+) -> list[GraspScore]:
+    """Score candidate grasps for a task, offline (see the module docstring).
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    servoed : sequence of int
+        The servoed nodes.
+    targets : array_like
+        ``(n_s, 2)`` their targets.
+    candidates : sequence of Rig
+        The grasps to consider.
+    iterations : int, optional
+        Gauss–Newton iterations on the ARAP model to reach the targets.
+    points : int, optional
+        Points of the path report.
+
+    Returns
+    -------
+    list of GraspScore
+        Best first (reachable by score, then the rest by residual).
+    """
+    c = as_rest(rest)
+    sv = as_nodes(servoed, "servoed", len(c))
+    tg = as_points(targets, "targets", n=len(sv))
+    iterations = as_count(iterations, "iterations", minimum=1)
+    models: dict[bool, ASAPModel] = {}
+    out = []
+    for rig in candidates:
+        cc = rig.check(c, servoed=sv)
+        model = models.setdefault(rig.closed, ASAPModel(cc, rig.closed))
+        out.append(_score(cc, rig, sv, tg, model, iterations, points))
+    out.sort(key=lambda g: (-g.score, g.residual))
+    return out
+
+
+def _neighbours(rig: Rig, n: int, reach: int, closed: bool) -> list[Rig]:
+    out = []
+    if rig.grippers:
+        firsts = [p[0] for p in rig.grippers]
+        for shift in itertools.product(range(-reach, reach + 1), repeat=len(firsts)):
+            pairs = tuple((f + d, f + d + 1) for f, d in zip(firsts, shift))
+            if all(0 <= a and b < n for a, b in pairs):
+                out.append(Rig(grippers=pairs, anchored=rig.anchored, closed=closed))
+    else:
+        for shift in itertools.product(range(-reach, reach + 1), repeat=len(rig.gripped)):
+            nodes = tuple(g + d for g, d in zip(rig.gripped, shift))
+            if all(0 <= k < n for k in nodes) and len(set(nodes)) == len(nodes):
+                out.append(Rig(gripped=nodes, anchored=rig.anchored, closed=closed))
+    return out
+
+
+def choose_grasp(
+    rest: ArrayLike,
+    servoed: Sequence[int],
+    targets: ArrayLike,
+    *,
+    kind: str = "position",
+    count: int = 2,
+    anchored: Sequence[int] = (),
+    candidates: Sequence[Rig] | None = None,
+    closed: bool = False,
+    stride: int = 3,
+    keep: int = 8,
+) -> Rig:
+    """Choose where to grip for a shape-servoing task, offline (the paper's future work).
+
+    Scores the candidate grasps with :func:`score_grasps` (an ARAP model of the rod
+    reaches the targets, and the convergence rates of the offline law are evaluated
+    along the path to them), first coarsely over the candidates, then in full over
+    the best few and their neighbours, and returns the best. Uses only the rest shape, the
+    servoed nodes and their targets: the plant is not run.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    servoed : sequence of int
+        The servoed nodes.
+    targets : array_like
+        ``(n_s, 2)`` their targets [m].
+    kind : {"position", "pose"}, optional
+        Position grippers (law (11)) or pose grippers holding node pairs (law (13)).
+    count : int, optional
+        Number of grippers.
+    anchored : sequence of int, optional
+        Nodes anchored in every candidate.
+    candidates : sequence of Rig, optional
+        The grasps to choose from; default every ``count`` nodes (pairs, for pose
+        grippers) at a ``stride`` of nodes, the last node included.
+    closed : bool, optional
+        A ring.
+    stride : int, optional
+        Spacing of the default candidates.
+    keep : int, optional
+        How many of the best coarse candidates are refined: with their neighbours
+        (each node moved by up to ``stride // 2``) scored in full.
+
+    Returns
+    -------
+    Rig
+        The best grasp (ties: the smaller ARAP residual).
+
+    Raises
+    ------
+    ValueError
+        For bad input, or if no candidate can reach the targets.
+
+    Examples
+    --------
+    >>> import asap
+    >>> rest = asap.straight_rod(30, 1.0)
+    >>> rig = asap.Rig(gripped=(6, 24))
+    >>> plant = asap.ARAPRod(rest, rig)
+    >>> q = plant.equilibrium(rig.positions(rig.state(rest) + [[0.0, 0.05], [0.0, -0.05]], rest))
+    >>> chosen = asap.choose_grasp(rest, [15], q[[15]], stride=6)
+    >>> chosen.law
+    11
+    """
+    c = as_rest(rest, closed)
+    sv = as_nodes(servoed, "servoed", len(c))
+    if kind not in ("position", "pose"):
+        raise ValueError(f"kind must be 'position' or 'pose', got {kind!r}")
+    count = as_count(count, "count", minimum=1)
+    stride = as_count(stride, "stride", minimum=1)
+    anch = tuple(as_nodes(anchored, "anchored", len(c), allow_empty=True))
+    candidates_given = candidates
+    if candidates is None:
+        candidates = [
+            r if not closed else Rig(r.gripped, r.grippers, r.anchored, closed=True)
+            for r in _candidates(len(c), sv, kind, count, anch, stride)
+        ]
+    def usable(rs):
+        out = []
+        for r in rs:
+            try:
+                r.check(c, servoed=sv)
+                out.append(r)
+            except ValueError:
+                continue
+        return out
+
+    cands = usable(candidates)
+    if not cands:
+        raise ValueError("no candidate grasp pins the rod without holding a servoed node")
+    # coarse: every candidate, a short Gauss-Newton and a short path
+    coarse = score_grasps(c, sv, targets, cands, iterations=5, points=6)
+    # refine: the best few and their neighbours (nodes moved by up to `stride // 2`), in full
+    seen = {g.rig for g in coarse}
+    pool = {g.rig for g in coarse[:keep]}
+    if candidates_given is None and stride > 1:
+        for g in coarse[:keep]:
+            pool.update(usable(r for r in _neighbours(g.rig, len(c), stride // 2, closed) if r not in seen))
+    scores = score_grasps(c, sv, targets, sorted(pool, key=repr), iterations=12, points=21)
+    best = scores[0]
+    if not np.isfinite(best.score):
+        raise ValueError(
+            "no candidate grasp's ARAP model reaches the targets within "
+            f"{1e3 * REACH_TOL:g} mm (closest: {1e3 * min(s.residual for s in scores):.1f} mm)"
+        )
+    return best.rig
+
+
