@@ -257,6 +257,20 @@ def test_a_failing_job_on_the_cluster_names_its_index(cluster, chunksize):
     assert info.value.error.startswith("ZeroDivisionError")
 
 
+def test_run_suite_on_the_cluster_matches_run_suite_in_process(cluster):
+    _, serial = B.run_suite(1, 1, workers=1, settings=SHORT, log=None)
+    _, remote = B.run_suite(1, 1, settings=SHORT, log=None, scheduler=cluster.scheduler_address)
+    # 1 task per plant x 5 controllers x 3 conditions, after sweeps on that task
+    assert len(serial["results"]) == len(remote["results"]) == 2 * 5 * 3
+    assert serial["chosen"] == remote["chosen"] and serial["sweeps"] == remote["sweeps"]
+    for a, b in zip(serial["results"], remote["results"]):
+        assert {k: v for k, v in a.items() if k != "step_time_us"} == {
+            k: v for k, v in b.items() if k != "step_time_us"
+        }
+    assert serial["machine"]["workers"][0]["processes"] == 1
+    assert sum(e["processes"] for e in remote["machine"]["workers"]) in (1, 2)
+
+
 def test_a_worker_that_dies_fails_its_job_instead_of_hanging(cluster):
     # last in the file: the cluster's nanny restarts the worker afterwards
     address = cluster.scheduler_address

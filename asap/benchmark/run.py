@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from ..control import CONTROLLERS, make_controller
 from ..loop import Record, simulate
+from .runner import Runner
 from .tasks import PLANTS, SETTINGS, Settings, Task, generate_tasks, make_plant
 
 __all__ = [
@@ -181,6 +180,7 @@ def run_suite(
     workers: int | None = None,
     settings: Settings = SETTINGS,
     log: Callable[[str], None] | None = _log,
+    scheduler: str | None = None,
 ) -> tuple[dict[str, list[Task]], dict]:
     """The whole benchmark: task suites, tuning sweeps, every run; returns ``(suites, payload)``.
 
@@ -189,33 +189,82 @@ def run_suite(
     over :data:`ALPHA_VALUES` on the first ``sweep_tasks`` tasks of each plant
     (clean sensing), keeping the best value per plant; (3) run every task with
     every controller under every condition. The payload is what
-    :func:`asap.benchmark.write_results` stores.
+    :func:`asap.benchmark.write_results` stores; its ``machine`` entry lists the
+    environments (Python, NumPy, SciPy, BLAS threads) of the processes that ran.
+
+    The runs go through :class:`asap.benchmark.runner.Runner`: ``workers=1``
+    runs them in this process, more workers on a local Dask cluster, and
+    ``scheduler`` on an existing one; every run is seeded by its task and
+    condition, so the results do not depend on where it ran.
+
+    Parameters
+    ----------
+    tasks_per_plant : int, optional
+        Tasks generated per plant.
+    sweep_tasks : int, optional
+        Tasks per plant used to pick ``k`` and ``alpha``.
+    workers : int, optional
+        Worker processes (default: the machine's CPUs); not with ``scheduler``.
+    settings : Settings, optional
+        Rods and loop.
+    log : callable, optional
+        Where progress messages go (default: stderr with the time); ``None``
+        silences them and the progress display.
+    scheduler : str, optional
+        Address of an existing Dask scheduler to run on.
+
+    Returns
+    -------
+    (dict, dict)
+        The task suites by plant, and the results payload.
+
+    Raises
+    ------
+    ValueError
+        If ``workers`` or ``scheduler`` is bad, or both are given.
+    asap.benchmark.runner.JobError
+        If a run fails.
     """
     say = log or (lambda _msg: None)
-    workers = workers or os.cpu_count() or 1
+    runner = Runner(workers, scheduler, progress=log is not None)  # checks the arguments first
     t0 = time.perf_counter()
     suites = {}
     for plant in PLANTS:
         suites[plant] = generate_tasks(tasks_per_plant, plant, seed=0, settings=settings)
         say(f"{plant}: {len(suites[plant])} tasks generated")
+    subs = {plant: suites[plant][:sweep_tasks] for plant in PLANTS}
+
+    def sweep(runner, controller, grid, params):
+        """Rows of a sweep for every plant: {plant: [sweep_row, ...]}, one batch for all."""
+        cells = [(plant, v) for plant in PLANTS for v in grid]
+        jobs = [
+            (t, controller, "clean", params(plant, v), settings)
+            for plant, v in cells
+            for t in subs[plant]
+        ]
+        res = iter(runner.map(_run, jobs, label=f"sweep {controller}"))
+        rows: dict[str, list] = {plant: [] for plant in PLANTS}
+        for plant, v in cells:
+            rows[plant].append(sweep_row(v, [next(res) for _ in subs[plant]]))
+        return rows
 
     sweeps, chosen = {}, {}
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with runner:
+        rows_k = sweep(runner, "dr", K_VALUES, lambda plant, k: {"k": k})
         for plant in PLANTS:
-            sub = suites[plant][:sweep_tasks]
-            rows_k = []
-            for k in K_VALUES:
-                res = list(pool.map(_run, [(t, "dr", "clean", {"k": k}, settings) for t in sub]))
-                rows_k.append(sweep_row(k, res))
-                say(f"{plant} sweep dr k={k}: success {rows_k[-1]['success_rate']:.0%}")
-            k_best = best_value(rows_k)
-            rows_a = []
-            for a in ALPHA_VALUES:
-                jobs = [(t, "broyden", "clean", {"k": k_best, "alpha": a}, settings) for t in sub]
-                rows_a.append(sweep_row(a, list(pool.map(_run, jobs))))
-                say(f"{plant} sweep broyden alpha={a}: success {rows_a[-1]['success_rate']:.0%}")
-            sweeps[plant] = {"dr_k": rows_k, "broyden_alpha": rows_a}
-            chosen[plant] = {"k": k_best, "alpha": best_value(rows_a)}
+            for row in rows_k[plant]:
+                say(f"{plant} sweep dr k={row['value']}: success {row['success_rate']:.0%}")
+        k_best = {plant: best_value(rows_k[plant]) for plant in PLANTS}
+        rows_a = sweep(
+            runner, "broyden", ALPHA_VALUES, lambda plant, a: {"k": k_best[plant], "alpha": a}
+        )
+        for plant in PLANTS:
+            for row in rows_a[plant]:
+                say(
+                    f"{plant} sweep broyden alpha={row['value']}: success {row['success_rate']:.0%}"
+                )
+            sweeps[plant] = {"dr_k": rows_k[plant], "broyden_alpha": rows_a[plant]}
+            chosen[plant] = {"k": k_best[plant], "alpha": best_value(rows_a[plant])}
             say(f"{plant}: chosen k = {chosen[plant]['k']}, alpha = {chosen[plant]['alpha']}")
 
         jobs = [
@@ -225,15 +274,20 @@ def run_suite(
             for c in CONTROLLERS
             for cond in CONDITIONS
         ]
-        results = []
-        for i, r in enumerate(pool.map(_run, jobs, chunksize=4), 1):
-            results.append(r)
-            if i % 50 == 0 or i == len(jobs):
-                say(f"{i}/{len(jobs)} runs ({(time.perf_counter() - t0) / 60:.1f} min so far)")
+        results = runner.map(_run, jobs, label="runs")
+        say(f"{len(results)} runs ({(time.perf_counter() - t0) / 60:.1f} min so far)")
+        environments = runner.environments
 
     from .results import results_payload
 
     payload = results_payload(
         settings, sweeps, chosen, results, time.perf_counter() - t0, sweep_tasks=sweep_tasks
     )
+    payload["machine"]["workers"] = environments
+    for env in environments:
+        if env["numpy"] != payload["machine"]["numpy"]:
+            say(
+                f"warning: {env['processes']} worker process(es) ran NumPy {env['numpy']}, "
+                f"this process has {payload['machine']['numpy']}: results may differ in the last bits"
+            )
     return suites, payload
