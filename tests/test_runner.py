@@ -260,8 +260,9 @@ def test_a_failing_job_on_the_cluster_names_its_index(cluster, chunksize):
 def test_run_suite_on_the_cluster_matches_run_suite_in_process(cluster):
     _, serial = B.run_suite(1, 1, workers=1, settings=SHORT, log=None)
     _, remote = B.run_suite(1, 1, settings=SHORT, log=None, scheduler=cluster.scheduler_address)
-    # 1 task per plant x 5 controllers x 3 conditions, after sweeps on that task
-    assert len(serial["results"]) == len(remote["results"]) == 2 * 5 * 3
+    # 1 task per plant, with every controller under every condition, after sweeps on that task
+    runs = len(B.PLANTS) * len(B.CONTROLLERS) * len(B.CONDITIONS)
+    assert len(serial["results"]) == len(remote["results"]) == runs
     assert serial["chosen"] == remote["chosen"] and serial["sweeps"] == remote["sweeps"]
     for a, b in zip(serial["results"], remote["results"]):
         assert {k: v for k, v in a.items() if k != "step_time_us"} == {
