@@ -59,7 +59,9 @@ class GraspScore:
     asap_residual: float
 
 
-def _candidates(n: int, servoed: list[int], kind: str, count: int, anchored: tuple[int, ...], stride: int):
+def _candidates(
+    n: int, servoed: list[int], kind: str, count: int, anchored: tuple[int, ...], stride: int
+):
     taken = set(servoed) | set(anchored)
     if kind == "position":
         nodes = [i for i in range(0, n, stride) if i not in taken]
@@ -68,7 +70,9 @@ def _candidates(n: int, servoed: list[int], kind: str, count: int, anchored: tup
         for combo in itertools.combinations(nodes, count):
             yield Rig(gripped=combo, anchored=anchored)
     else:
-        pairs = [(i, i + 1) for i in range(0, n - 1, stride) if i not in taken and i + 1 not in taken]
+        pairs = [
+            (i, i + 1) for i in range(0, n - 1, stride) if i not in taken and i + 1 not in taken
+        ]
         if (n - 2, n - 1) not in pairs and not ({n - 2, n - 1} & taken):
             pairs.append((n - 2, n - 1))
         for combo in itertools.combinations(pairs, count):
@@ -93,7 +97,9 @@ def _asap_reach(model: ASAPModel, rig: Rig, servoed: list[int], targets: NDArray
     return x.reshape(-1, 2), float(np.abs(resid).max())
 
 
-def _arap_reach(plant: ARAPRod, ctrl: ShapeController, servoed: list[int], targets, start_state, iterations: int):
+def _arap_reach(
+    plant: ARAPRod, ctrl: ShapeController, servoed: list[int], targets, start_state, iterations: int
+):
     """Gauss–Newton on the ARAP model from ``start_state``: the state nearest the targets."""
     rig = ctrl.rig
     rest = plant.rest
@@ -123,7 +129,9 @@ def _arap_reach(plant: ARAPRod, ctrl: ShapeController, servoed: list[int], targe
     return best[1], best[0]
 
 
-def _score(c, rig: Rig, sv: list[int], tg, model: ASAPModel, iterations: int, points: int) -> GraspScore:
+def _score(
+    c, rig: Rig, sv: list[int], tg, model: ASAPModel, iterations: int, points: int
+) -> GraspScore:
     state, asap_res = _asap_reach(model, rig, sv, tg, c)
     try:
         plant = ARAPRod(c, rig)
@@ -279,6 +287,7 @@ def choose_grasp(
             r if not closed else Rig(r.gripped, r.grippers, r.anchored, closed=True)
             for r in _candidates(len(c), sv, kind, count, anch, stride)
         ]
+
     def usable(rs):
         out = []
         for r in rs:
@@ -299,7 +308,9 @@ def choose_grasp(
     pool = {g.rig for g in coarse[:keep]}
     if candidates_given is None and stride > 1:
         for g in coarse[:keep]:
-            pool.update(usable(r for r in _neighbours(g.rig, len(c), stride // 2, closed) if r not in seen))
+            pool.update(
+                usable(r for r in _neighbours(g.rig, len(c), stride // 2, closed) if r not in seen)
+            )
     scores = score_grasps(c, sv, targets, sorted(pool, key=repr), iterations=12, points=21)
     best = scores[0]
     if not np.isfinite(best.score):
@@ -308,5 +319,3 @@ def choose_grasp(
             f"{1e3 * REACH_TOL:g} mm (closest: {1e3 * min(s.residual for s in scores):.1f} mm)"
         )
     return best.rig
-
-

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -69,7 +71,7 @@ def test_two_pose_grippers_command_stays_bounded_and_continuous_as_the_angles_me
             (lambda s: s[-1] / s[0])(np.linalg.svd(ctrl.jacobian(poses), compute_uv=False))
         )
     assert max(speeds) < 1.0  # the plain pseudo-inverse gives 3.9e7 at 1e-9
-    steps = [np.abs(a - b).max() for a, b in zip(commands[:-1], commands[1:])]
+    steps = [np.abs(a - b).max() for a, b in itertools.pairwise(commands)]
     assert max(steps[-20:]) < 1e-6  # continuous as beta_2 -> 0
     plain = asap.ShapeController(rest, [5, 10, 14], ctrl.rig, damping=0.0)
     poses = base.copy()

@@ -116,5 +116,9 @@ def test_a_closed_rig_makes_every_plant_a_ring():
     for plant in (asap.ARAPRod(ring, rig), asap.ElasticRod(ring, rig), asap.ASAPRod(ring, rig)):
         assert plant.closed
         q = plant.equilibrium(rig.positions(rig.state(ring) + [[0.0, 0.0], [-0.005, 0.0]], ring))
-        e = np.hypot(*np.diff(q, axis=0, append=q[:1]).T) / np.hypot(*np.diff(ring, axis=0, append=ring[:1]).T)
-        assert np.abs(e - 1).max() < 0.02, type(plant).__name__  # no edge of the closed ring torn open
+        e = np.hypot(*np.diff(q, axis=0, append=q[:1]).T) / np.hypot(
+            *np.diff(ring, axis=0, append=ring[:1]).T
+        )
+        assert np.abs(e - 1).max() < 0.02, type(
+            plant
+        ).__name__  # no edge of the closed ring torn open

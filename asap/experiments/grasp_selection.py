@@ -29,7 +29,15 @@ from ..plants import PlantError
 from ..rig import Rig
 from .validity_map import LENGTH, LOOP, MAX_STRAIN, N, _strain, make_plant
 
-__all__ = ["DEVELOPMENT_SEED", "GRASPS", "HELD_OUT_SEED", "GraspTask", "evaluate", "generate", "rest_shape"]
+__all__ = [
+    "DEVELOPMENT_SEED",
+    "GRASPS",
+    "HELD_OUT_SEED",
+    "GraspTask",
+    "evaluate",
+    "generate",
+    "rest_shape",
+]
 
 GRASPS = ("chosen", "ends", "generating", "random")
 #: Seed of the tasks the selection was developed on.
@@ -102,7 +110,11 @@ def _run(task: GraspTask, rig: Rig, loop: LoopSettings) -> dict:
         )  # fmt: skip
     except PlantError as exc:
         return dict(success=False, steps=-1, final_error=float("nan"), error=str(exc)[:120])
-    return dict(success=bool(rec.converged), steps=rec.steps, final_error=float(rec.point_errors()[-1].max()))
+    return dict(
+        success=bool(rec.converged),
+        steps=rec.steps,
+        final_error=float(rec.point_errors()[-1].max()),
+    )
 
 
 def evaluate(task: GraspTask, loop: LoopSettings = LOOP, **choose_kw) -> dict:
@@ -124,6 +136,8 @@ def evaluate(task: GraspTask, loop: LoopSettings = LOOP, **choose_kw) -> dict:
     }
     for name, rig in rigs.items():
         out[name + "_run"] = (
-            _run(task, rig, loop) if rig is not None else dict(success=False, steps=0, final_error=float("nan"))
+            _run(task, rig, loop)
+            if rig is not None
+            else dict(success=False, steps=0, final_error=float("nan"))
         )
     return out

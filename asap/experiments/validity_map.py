@@ -37,14 +37,14 @@ from ..rig import Rig
 from ..validity import convergence_rates, gradient_angles, path_report, plant_jacobian
 
 __all__ = [
-    "LOOP",
     "LENGTH",
+    "LOOP",
     "MAX_STRAIN",
-    "N",
     "PLANTS",
     "SETUPS",
     "WEIGHT",
     "Case",
+    "N",
     "Setup",
     "goal_state",
     "make_plant",
@@ -178,7 +178,12 @@ def _strain(q: NDArray[np.float64], rest: NDArray[np.float64], closed: bool) -> 
 
 
 def map_cell(
-    plant_kind: str, setup: Setup | str, servoed: Sequence[int], u: float, v: float, points: int = 21
+    plant_kind: str,
+    setup: Setup | str,
+    servoed: Sequence[int],
+    u: float,
+    v: float,
+    points: int = 21,
 ) -> dict:
     """One point of a map: the path report of the straight gripper path to the goal ``(u, v)``.
 
@@ -249,7 +254,9 @@ def sample_cases(count: int, seed: int = 0) -> list[Case]:
         if len(sv) > 1 and min(np.diff(sv)) < 3:
             continue
         (a, b), (c, d) = st.ranges
-        out.append(Case(len(out), name, tuple(sv), float(rng.uniform(a, b)), float(rng.uniform(c, d))))
+        out.append(
+            Case(len(out), name, tuple(sv), float(rng.uniform(a, b)), float(rng.uniform(c, d)))
+        )
     return out
 
 
@@ -262,7 +269,11 @@ def run_case(plant_kind: str, case: Case, loop: LoopSettings = LOOP, every: int 
     ``every`` steps: a diagnostic, not a prediction).
     """
     cell = map_cell(plant_kind, case.setup, case.servoed, case.u, case.v)
-    out = {**asdict(case), "plant": plant_kind, **{k: v for k, v in cell.items() if k not in ("targets", "goal")}}
+    out = {
+        **asdict(case),
+        "plant": plant_kind,
+        **{k: v for k, v in cell.items() if k not in ("targets", "goal")},
+    }
     if not cell["valid"]:
         return out
     setup = SETUPS[case.setup]
