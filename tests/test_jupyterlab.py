@@ -15,6 +15,7 @@ process id.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import secrets
@@ -59,6 +60,12 @@ def test_chapter_8_runs_and_redraws_live_in_jupyterlab(tmp_path: Path, capsys):
     shutil.copy(CHAPTER, work / CHAPTER.name)
     for folder in ("settings", "workspaces", "runtime"):
         (tmp_path / folder).mkdir()
+    # no question about news in a corner of the page (and nothing fetched for it)
+    notification = tmp_path / "settings" / "@jupyterlab" / "apputils-extension"
+    notification.mkdir(parents=True)
+    (notification / "notification.jupyterlab-settings").write_text(
+        json.dumps({"fetchNews": "false", "checkForUpdates": False}), encoding="utf-8"
+    )
     port, token = free_port(), secrets.token_hex(16)
     args = [
         sys.executable,
