@@ -22,12 +22,14 @@ A ten-line use::
 
 from .control import (
     CONTROLLERS,
+    AdaptiveASAP,
     Broyden,
     DiminishingRigidity,
     JacobianSource,
     OfflineASAP,
     OnlineARAP,
     Oracle,
+    RestARAP,
     ShapeController,
     make_controller,
 )
@@ -75,6 +77,7 @@ __all__ = [
     "ARAPRod",
     "ASAPModel",
     "ASAPRod",
+    "AdaptiveASAP",
     "Broyden",
     "DiminishingRigidity",
     "ElasticRod",
@@ -91,6 +94,7 @@ __all__ = [
     "Pose",
     "Positions",
     "Record",
+    "RestARAP",
     "Rig",
     "ShapeController",
     "StagedRecord",

@@ -12,21 +12,25 @@ import numpy as np
 
 from ..control import CONTROLLERS
 from ..report import Table
-from .run import ALPHA_VALUES, CONDITIONS, K_VALUES, Result
-from .tasks import PLANTS, STEP_BUDGET, Settings, Task
+from ..stats import bootstrap_median, holm, mcnemar, wilson_interval
+from .run import CONDITIONS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS, Result
+from .tasks import BUDGETS, PLANTS, STEP_BUDGET, TEST_SEED, TUNING_SEED, Settings, Task
 
 __all__ = [
     "DETERMINISTIC_FIELDS",
     "RESULT_KEYS",
+    "budget_curve",
     "grouped",
-    "headline_table",
+    "headline",
     "is_blocked",
     "load_results",
     "missing_runs",
+    "paired_tests",
     "pick_reruns",
     "results_payload",
     "same_result",
     "select",
+    "success_at",
     "success_rate",
     "summarise",
     "with_task_fields",
@@ -34,20 +38,27 @@ __all__ = [
 ]
 
 RESULT_KEYS = (
-    "settings", "success_tol", "conditions", "controllers", "sweep_setup", "sweeps", "chosen",
-    "results", "table",
+    "settings", "success_tol", "budgets", "conditions", "plants", "controllers", "tuning_setup",
+    "sweeps", "chosen", "results", "table",
 )  # fmt: skip
 
 DETERMINISTIC_FIELDS = (
     "success", "steps", "final_error", "path_length", "max_stretch", "max_compression", "sensed_nodes",
+    "blocked",
 )  # fmt: skip
 """Result fields that a re-run must reproduce (timings are not among them)."""
 
 _RESULT_FIELDS = {f.name: f.type for f in fields(Result)}
 
 
-def summarise(results: list[dict]) -> list[dict]:
-    """Headline rows: success rate and median steps (over successes) per plant x controller x condition."""
+def success_at(result: dict, budget: int = STEP_BUDGET) -> bool:
+    """Whether a run succeeded within ``budget`` steps (it stops at success: ``steps`` is when)."""
+    return bool(result["success"]) and int(result["steps"]) <= budget
+
+
+def summarise(results: list[dict], budgets: Sequence[int] = BUDGETS) -> list[dict]:
+    """Headline rows: success within each budget and median steps (over successes) per plant x
+    controller x condition."""
     rows = []
     keys = sorted({(r["plant"], r["controller"], r["condition"]) for r in results})
     for plant, ctrl, cond in keys:
@@ -57,19 +68,16 @@ def summarise(results: list[dict]) -> list[dict]:
             if (r["plant"], r["controller"], r["condition"]) == (plant, ctrl, cond)
         ]
         ok = [r for r in sel if r["success"]]
-        rows.append(
-            {
-                "plant": plant,
-                "controller": ctrl,
-                "condition": cond,
-                "tasks": len(sel),
-                "success_rate": float(np.mean([r["success"] for r in sel])),
-                "median_steps": float(np.median([r["steps"] for r in ok])) if ok else float("nan"),
-                "median_final_error_mm": float(1e3 * np.median([r["final_error"] for r in sel])),
-                "median_step_time_us": float(np.median([r["step_time_us"] for r in sel])),
-                "sensed_nodes": int(np.median([r["sensed_nodes"] for r in sel])),
-            }
+        row = {"plant": plant, "controller": ctrl, "condition": cond, "tasks": len(sel)}
+        for b in budgets:
+            row[f"success_{b}"] = float(np.mean([success_at(r, b) for r in sel]))
+        row.update(
+            median_steps=float(np.median([r["steps"] for r in ok])) if ok else float("nan"),
+            median_final_error_mm=float(1e3 * np.median([r["final_error"] for r in sel])),
+            median_step_time_us=float(np.median([r["step_time_us"] for r in sel])),
+            sensed_nodes=int(np.median([r["sensed_nodes"] for r in sel])),
         )
+        rows.append(row)
     return rows
 
 
@@ -79,18 +87,26 @@ def results_payload(
     chosen: dict,
     results: list[dict],
     wall_time_s: float,
-    sweep_tasks: int,
+    tuning_tasks: int,
+    plants: Sequence[str] = PLANTS,
+    controllers: Sequence[str] = CONTROLLERS,
+    tuning_time_s: float = float("nan"),
 ) -> dict:
-    """The JSON object of a results file: settings, tuning grids and sweeps, every run, the headline."""
+    """The JSON object of a results file: settings, the tuning set-up and sweeps, every test run, the
+    headline."""
     return {
         "settings": settings.to_dict(),
         "success_tol": settings.loop.tol,
+        "budgets": list(BUDGETS),
         "conditions": CONDITIONS,
-        "controllers": list(CONTROLLERS),
-        "sweep_setup": {
-            "tasks": sweep_tasks,
-            "k_values": list(K_VALUES),
-            "alpha_values": list(ALPHA_VALUES),
+        "plants": list(plants),
+        "controllers": list(controllers),
+        "tuning_setup": {
+            "tasks": tuning_tasks,
+            "seeds": {"tuning": TUNING_SEED, "test": TEST_SEED},
+            "conditions": list(TUNING_CONDITIONS),
+            "steps": TUNING_STEPS,
+            "grids": {c: {k: list(v) for k, v in GRIDS[c].items()} for c in controllers},
         },
         "sweeps": sweeps,
         "chosen": chosen,
@@ -100,6 +116,7 @@ def results_payload(
             "cpus": os.cpu_count(),
         },
         "wall_time_s": wall_time_s,
+        "tuning_time_s": tuning_time_s,
         "results": results,
         "table": summarise(results),
     }
@@ -127,7 +144,7 @@ def _check_payload(payload: object, path: str) -> None:
             raise ValueError(
                 f"{path}: run {i} must have the keys {sorted(_RESULT_FIELDS)}, got {got}"
             )
-        for key in ("success",):
+        for key in ("success", "blocked"):
             if not isinstance(r[key], bool):
                 raise ValueError(f"{path}: run {i} has a non-boolean {key!r}")
         for key in ("task", "steps", "sensed_nodes"):
@@ -136,9 +153,11 @@ def _check_payload(payload: object, path: str) -> None:
         for key in ("final_error", "path_length", "max_stretch", "max_compression", "step_time_us"):
             if isinstance(r[key], bool) or not isinstance(r[key], (int, float)):
                 raise ValueError(f"{path}: run {i} has a non-numeric {key!r}")
-    sw = payload["sweep_setup"]
-    if not isinstance(sw, dict) or set(sw) != {"tasks", "k_values", "alpha_values"}:
-        raise ValueError(f"{path}: 'sweep_setup' must give the tuning tasks and grids")
+    sw = payload["tuning_setup"]
+    if not isinstance(sw, dict) or set(sw) != {"tasks", "seeds", "conditions", "steps", "grids"}:
+        raise ValueError(
+            f"{path}: 'tuning_setup' must give the tuning tasks, seeds, conditions, steps and grids"
+        )
 
 
 def load_results(path: str) -> dict:
@@ -198,14 +217,14 @@ def success_rate(results: Sequence[dict]) -> float:
     return float(np.mean([bool(r["success"]) for r in results])) if len(results) else float("nan")
 
 
-def is_blocked(result: dict, step_budget: int = STEP_BUDGET) -> bool:
-    """Whether a run ended early without success: the strain limit stopped the robot.
+def is_blocked(result: dict) -> bool:
+    """Whether a run ended early without success because the strain limit stopped the robot.
 
     A run ends on success, at the step budget, or when no part of the commanded
     gripper motion keeps the rod within ``max_strain`` (see :func:`asap.simulate`);
-    only the last ends early without success.
+    the run's ``blocked`` field records the last.
     """
-    return (not result["success"]) and result["steps"] < step_budget
+    return bool(result["blocked"]) and not result["success"]
 
 
 def missing_runs(
@@ -276,29 +295,108 @@ def pick_reruns(
     return picks
 
 
-def headline_table(
+def _tasks_key(r: dict) -> tuple:
+    return (r["plant"], r["condition"], r["task"])
+
+
+def headline(
     results: Sequence[dict],
-    plants=PLANTS,
-    controllers=CONTROLLERS,
-    conditions=tuple(CONDITIONS),
-    plant_labels=None,
-    controller_labels=None,
+    plants: Sequence[str] = PLANTS,
+    controllers: Sequence[str] = CONTROLLERS,
+    condition: str = "clean",
+    budgets: Sequence[int] = BUDGETS,
+    plant_labels: dict | None = None,
+    controller_labels: dict | None = None,
 ) -> Table:
-    """The headline table (:class:`asap.report.Table`): one row per plant x controller, one column per
-    condition, each cell ``success % (median steps of the successful runs)``, and the
-    number of tasks; the optional label dicts rename plants and controllers."""
+    """The headline: success within each budget with its 95 % Wilson interval, and the median steps of
+    the successes with a bootstrap 95 % interval, per plant and controller, for one condition."""
     plant_labels, controller_labels = plant_labels or {}, controller_labels or {}
     rows = []
     for p in plants:
         for c in controllers:
+            sel = select(results, plant=p, controller=c, condition=condition)
+            if not sel:
+                continue
             cells = [plant_labels.get(p, p), controller_labels.get(c, c)]
-            for cond in conditions:
-                sel = select(results, plant=p, controller=c, condition=cond)
-                ok = [r["steps"] for r in sel if r["success"]]
-                med = f"{np.median(ok):.0f}" if ok else "–"
-                cells.append(f"{100 * success_rate(sel):.0f} % ({med})" if sel else "–")
-            cells.append(str(len(select(results, plant=p, controller=c, condition=conditions[0]))))
+            for b in budgets:
+                k = sum(success_at(r, b) for r in sel)
+                lo, hi = wilson_interval(k, len(sel))
+                cells.append(f"{100 * k / len(sel):.0f} % [{100 * lo:.0f}–{100 * hi:.0f}]")
+            ok = [r["steps"] for r in sel if success_at(r, budgets[-1])]
+            if ok:
+                m, lo, hi = bootstrap_median(ok, seed=len(ok))
+                cells.append(f"{m:.0f} [{lo:.0f}–{hi:.0f}]")
+            else:
+                cells.append("–")
+            cells.append(str(len(sel)))
             rows.append(cells)
-    return Table(
-        rows, ["plant", "controller", *conditions, "tasks"], "ll" + "r" * (len(conditions) + 1)
-    )
+    header = [
+        "plant",
+        "controller",
+        *[f"success ≤ {b} steps" for b in budgets],
+        "median steps",
+        "tasks",
+    ]
+    return Table(rows, header, "ll" + "r" * (len(budgets) + 2))
+
+
+def budget_curve(results: Sequence[dict], budgets: Sequence[int]) -> dict:
+    """Success within each budget, with 95 % Wilson bands: ``{"budget", "rate", "lo", "hi", "n"}`` arrays."""
+    n = len(results)
+    if n == 0:
+        raise ValueError("budget_curve needs at least one run")
+    rate, lo, hi = [], [], []
+    for b in budgets:
+        k = sum(success_at(r, b) for r in results)
+        a, z = wilson_interval(k, n)
+        rate.append(k / n)
+        lo.append(a)
+        hi.append(z)
+    return {
+        "budget": np.asarray(budgets),
+        "rate": np.array(rate),
+        "lo": np.array(lo),
+        "hi": np.array(hi),
+        "n": n,
+    }
+
+
+def paired_tests(
+    results: Sequence[dict], pairs: Sequence[tuple], budget: int = STEP_BUDGET, alpha: float = 0.05
+) -> list[dict]:
+    """Exact McNemar tests of pairs of controllers on the same tasks, Holm-adjusted over the family.
+
+    ``pairs`` lists ``(plant, condition, controller_a, controller_b)``. Each test pairs
+    the two controllers' runs task by task (success within ``budget``). Returns one
+    row per pair: the rates, the discordant counts ``b10`` (a succeeded, b did not)
+    and ``b01``, the p-value, the Holm-adjusted p-value over all the pairs given, and
+    ``verdict``: ``"a"`` or ``"b"`` (the one that succeeds more, significant at
+    ``alpha`` after adjustment) or ``"no detectable difference"``.
+    """
+    rows = []
+    for plant, cond, a, b in pairs:
+        ra = {
+            _tasks_key(r): success_at(r, budget)
+            for r in select(results, plant=plant, condition=cond, controller=a)
+        }
+        rb = {
+            _tasks_key(r): success_at(r, budget)
+            for r in select(results, plant=plant, condition=cond, controller=b)
+        }
+        keys = sorted(set(ra) & set(rb))
+        if not keys or len(keys) != len(ra) or len(keys) != len(rb):
+            raise ValueError(f"{a} and {b} were not run on the same {plant} tasks under {cond}")
+        t = mcnemar([ra[k] for k in keys], [rb[k] for k in keys])
+        rows.append({
+            "plant": plant, "condition": cond, "a": a, "b": b, "n": t["n"],
+            "rate_a": float(np.mean([ra[k] for k in keys])), "rate_b": float(np.mean([rb[k] for k in keys])),
+            "b10": t["b10"], "b01": t["b01"], "p": t["p"],
+        })  # fmt: skip
+    adj = holm([r["p"] for r in rows]) if rows else []
+    for r, q in zip(rows, adj):
+        r["p_holm"] = float(q)
+        if q < alpha:
+            r["verdict"] = r["a"] if r["b10"] > r["b01"] else r["b"]
+        else:
+            r["verdict"] = "no detectable difference"
+    return rows

@@ -12,19 +12,20 @@ import numpy as np
 from ..control import CONTROLLERS, make_controller
 from ..loop import Record, simulate
 from .runner import Runner
-from .tasks import PLANTS, SETTINGS, Settings, Task, generate_tasks, make_plant
+from .tasks import PLANTS, SETTINGS, Settings, Task, make_plant, suites
 
 __all__ = [
-    "ALPHA_VALUES",
     "CONDITIONS",
-    "K_VALUES",
+    "DEFAULTS",
+    "GRIDS",
+    "TUNING_CONDITIONS",
+    "TUNING_STEPS",
     "Result",
-    "best_value",
-    "params_for",
     "replay",
     "run_one",
     "run_suite",
-    "sweep_row",
+    "tune",
+    "tuning_score",
 ]
 
 #: The sensing conditions: overrides of the loop's settings.
@@ -33,10 +34,27 @@ CONDITIONS = {
     "noise": dict(noise=1e-3, delay=0),
     "delay": dict(noise=0.0, delay=3),
 }
-#: Grid of the diminishing-rigidity decay k [1/m] tried on the tuning tasks.
-K_VALUES = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0)
-#: Grid of the Broyden rate alpha tried on the tuning tasks.
-ALPHA_VALUES = (0.1, 0.3, 0.6, 1.0)
+#: The conditions the parameters are tuned on (their mean success).
+TUNING_CONDITIONS = ("clean", "noise")
+#: Step budget of the tuning runs (the headline's first budget).
+TUNING_STEPS = 300
+#: The tuning grids: for each controller its parameters, in the order they are tuned, and the
+#: values tried (one parameter at a time, the others at their best so far).
+GRIDS: dict[str, dict[str, tuple]] = {
+    "asap": {"gain": (0.5, 1.0, 2.0)},
+    "arap-rest": {"gain": (0.5, 1.0, 2.0)},
+    "asap-adaptive": {
+        "gain": (0.5, 1.0, 2.0),
+        "alpha": (0.2, 0.5, 1.0),
+        "min_step": (0.002, 0.01, 0.03),
+    },
+    "dr": {"gain": (0.5, 1.0, 2.0), "k": (1.0, 2.0, 5.0, 10.0)},
+    "broyden": {"gain": (0.5, 1.0, 2.0), "alpha": (0.1, 0.3, 0.6)},
+    "arap": {"gain": (0.5, 1.0, 2.0)},
+    "oracle": {"gain": (0.5, 1.0, 2.0)},
+}
+#: Starting values of the tuning (the defaults of asap.make_controller).
+DEFAULTS = {"gain": 1.0, "k": 5.0, "alpha": 0.5, "min_step": 5e-3}
 
 
 @dataclass
@@ -56,6 +74,8 @@ class Result:
     max_compression: float  # largest edge compression over the run (> 0: compressed)
     step_time_us: float  # median controller compute time per step [us]
     sensed_nodes: int
+    blocked: bool = False  # the strain limit stopped the robot
+    split: str = "test"
     params: dict = field(default_factory=dict)
 
 
@@ -67,6 +87,7 @@ def run_one(
     params: dict | None = None,
     seed: int = 0,
     return_record: bool = False,
+    steps: int | None = None,
 ) -> Result | tuple[Result, Record]:
     """Run one task with one controller under one sensing condition and measure it.
 
@@ -86,6 +107,8 @@ def run_one(
         Seed of the sensing noise (combined with the task and condition).
     return_record : bool, optional
         Also return the run's :class:`asap.Record`.
+    steps : int, optional
+        Another step budget than the settings' (the tuning runs use a shorter one).
 
     Returns
     -------
@@ -97,12 +120,13 @@ def run_one(
     rest = task.rest(settings)
     rig = task.rig
     plant = make_plant(task.plant, rest, rig, settings)
-    ctrl = make_controller(
-        controller, rest, task.servoed, rig, gain=settings.gain, plant=plant, **params
-    )
+    kw = {"gain": settings.gain, **params}
+    ctrl = make_controller(controller, rest, task.servoed, rig, plant=plant, **kw)
     loop = settings.loop.replace(
         seed=(seed, task.id, sorted(CONDITIONS).index(condition)), **CONDITIONS[condition]
     )
+    if steps is not None:
+        loop = loop.replace(steps=steps)
     rec = simulate(ctrl, plant, np.asarray(task.targets), loop)
     per_point = rec.point_errors()[-1]
     edges = np.diff(rec.shapes, axis=1)
@@ -124,6 +148,8 @@ def run_one(
         max_compression=float(max(0.0, -strain.min())),
         step_time_us=float(1e6 * np.median(rec.compute_time)) if rec.steps else 0.0,
         sensed_nodes=int(ctrl.sensed_nodes),
+        blocked=bool(rec.blocked),
+        split=task.split,
         params=params,
     )
     return (result, rec) if return_record else result
@@ -142,67 +168,125 @@ def replay(
     return run_one(task, controller, condition, settings, params, seed, return_record=True)
 
 
-def sweep_row(value: float, results: list[dict]) -> dict:
-    """One row of a parameter sweep: success rate and median final error of the runs at ``value``."""
-    return {
-        "value": value,
-        "success_rate": float(np.mean([r["success"] for r in results])),
-        "median_final_error": float(np.median([r["final_error"] for r in results])),
-    }
-
-
-def best_value(sweep_rows: Sequence[dict]) -> float:
-    """The swept value with the highest success rate (ties: lowest median final error)."""
-    return max(sweep_rows, key=lambda r: (r["success_rate"], -r["median_final_error"]))["value"]
-
-
-def params_for(controller: str, chosen: dict) -> dict:
-    """The tuned parameters a controller takes, from a plant's chosen values."""
-    if controller == "dr":
-        return {"k": chosen["k"]}
-    if controller == "broyden":
-        return {"k": chosen["k"], "alpha": chosen["alpha"]}
-    return {}
+def tuning_score(results: Sequence[dict]) -> tuple[float, float]:
+    """How a parameter value did on the tuning runs: ``(success rate, -median final error)``, to maximise."""
+    return (
+        float(np.mean([r["success"] for r in results])),
+        -float(np.median([r["final_error"] for r in results])),
+    )
 
 
 def _run(job) -> dict:
-    task, controller, condition, params, settings = job
-    return asdict(run_one(task, controller, condition, settings, params))
+    task, controller, condition, params, settings, steps = job
+    return asdict(run_one(task, controller, condition, settings, params, steps=steps))
 
 
 def _log(msg: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
 
 
+def _tune_rounds(runner, tuning, settings, chosen, sweeps, controllers, say) -> None:
+    """Coordinate search for ``controllers``: round r tunes each one's r-th parameter, one batch."""
+    depth = max(len(GRIDS[c]) for c in controllers)
+    for round_ in range(depth):
+        cells = [
+            (p, c, name, v)
+            for c in controllers
+            if round_ < len(GRIDS[c])
+            for name in [list(GRIDS[c])[round_]]
+            for p in tuning
+            for v in GRIDS[c][name]
+        ]
+        jobs = [
+            (t, c, cond, {**chosen[p][c], name: v}, settings, TUNING_STEPS)
+            for p, c, name, v in cells
+            for t in tuning[p]
+            for cond in TUNING_CONDITIONS
+        ]
+        res = iter(
+            runner.map(_run, jobs, label=f"tuning {'/'.join(controllers)} round {round_ + 1}")
+        )
+        best: dict = {}
+        for p, c, name, v in cells:
+            score = tuning_score([next(res) for _ in tuning[p] for _ in TUNING_CONDITIONS])
+            sweeps[p][c].setdefault(name, []).append(
+                {"value": v, "success_rate": score[0], "median_final_error": -score[1]}
+            )
+            if (p, c, name) not in best or score > best[(p, c, name)][0]:
+                best[(p, c, name)] = (score, v)
+        for (p, c, name), (score, v) in best.items():
+            chosen[p][c][name] = v
+            say(f"{p} {c}: {name} = {v} (tuning success {score[0]:.0%})")
+
+
+def tune(
+    runner: Runner,
+    tuning: dict[str, list[Task]],
+    settings: Settings = SETTINGS,
+    controllers: Sequence[str] = CONTROLLERS,
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict, dict]:
+    """Tune every controller's parameters per plant on the tuning suites only.
+
+    One parameter at a time in the order of :data:`GRIDS` (the gain first), each
+    value run on every tuning task under :data:`TUNING_CONDITIONS` with a budget of
+    :data:`TUNING_STEPS`; the value with the best :func:`tuning_score` is kept, and
+    the next parameter is tuned with it. Broyden starts from diminishing rigidity
+    with the decay chosen for diminishing rigidity, so it is tuned after it.
+
+    Returns
+    -------
+    (dict, dict)
+        ``chosen[plant][controller]`` parameters, and ``sweeps[plant][controller][param]``
+        rows ``{"value", "success_rate", "median_final_error"}``.
+    """
+    say = log or (lambda _m: None)
+    chosen = {
+        p: {c: {name: DEFAULTS[name] for name in GRIDS[c]} for c in controllers} for p in tuning
+    }
+    sweeps: dict = {p: {c: {} for c in controllers} for p in tuning}
+    first = [c for c in controllers if c != "broyden"]
+    if first:
+        _tune_rounds(runner, tuning, settings, chosen, sweeps, first, say)
+    if "broyden" in controllers:
+        for p in tuning:
+            chosen[p]["broyden"]["k"] = (
+                chosen[p]["dr"]["k"] if "dr" in controllers else DEFAULTS["k"]
+            )
+        _tune_rounds(runner, tuning, settings, chosen, sweeps, ["broyden"], say)
+    return chosen, sweeps
+
+
 def run_suite(
-    tasks_per_plant: int = 100,
-    sweep_tasks: int = 20,
+    tasks_per_plant: int = 200,
+    tuning_tasks: int = 20,
     workers: int | None = None,
     settings: Settings = SETTINGS,
     log: Callable[[str], None] | None = _log,
     scheduler: str | None = None,
-) -> tuple[dict[str, list[Task]], dict]:
-    """The whole benchmark: task suites, tuning sweeps, every run; returns ``(suites, payload)``.
+    plants: Sequence[str] = PLANTS,
+    controllers: Sequence[str] = CONTROLLERS,
+) -> tuple[dict[str, list[Task]], dict[str, list[Task]], dict]:
+    """The whole benchmark: suites, tuning, every test run; returns ``(tuning, test, payload)``.
 
-    Steps: (1) generate the task suites (seed 0); (2) sweep the
-    diminishing-rigidity decay over :data:`K_VALUES` and then the Broyden rate
-    over :data:`ALPHA_VALUES` on the first ``sweep_tasks`` tasks of each plant
-    (clean sensing), keeping the best value per plant; (3) run every task with
-    every controller under every condition. The payload is what
+    Steps: (1) the tuning and test suites of every plant (:func:`asap.benchmark.suites`,
+    seeds fixed before tuning); (2) :func:`tune` on the tuning suites only; (3) every
+    test task with every controller (its tuned parameters) under every condition,
+    with the budget of ``settings.loop.steps``. The payload is what
     :func:`asap.benchmark.write_results` stores; its ``machine`` entry lists the
     environments (Python, NumPy, SciPy, BLAS threads) of the processes that ran.
 
-    The runs go through :class:`asap.benchmark.runner.Runner`: ``workers=1``
-    runs them in this process, more workers on a local Dask cluster, and
-    ``scheduler`` on an existing one; every run is seeded by its task and
-    condition, so the results do not depend on where it ran.
+    The runs go through :class:`asap.benchmark.runner.Runner`: ``workers=1`` runs
+    them in this process, more workers on a local Dask cluster, and ``scheduler`` on
+    an existing one; every run is seeded by its task and condition, so the results
+    do not depend on where it ran.
 
     Parameters
     ----------
     tasks_per_plant : int, optional
-        Tasks generated per plant.
-    sweep_tasks : int, optional
-        Tasks per plant used to pick ``k`` and ``alpha``.
+        Test tasks per plant.
+    tuning_tasks : int, optional
+        Tuning tasks per plant.
     workers : int, optional
         Worker processes (default: the machine's CPUs); not with ``scheduler``.
     settings : Settings, optional
@@ -212,11 +296,13 @@ def run_suite(
         silences them and the progress display.
     scheduler : str, optional
         Address of an existing Dask scheduler to run on.
+    plants, controllers : sequence of str, optional
+        Subsets (for small runs).
 
     Returns
     -------
-    (dict, dict)
-        The task suites by plant, and the results payload.
+    (dict, dict, dict)
+        The tuning suites and the test suites by plant, and the results payload.
 
     Raises
     ------
@@ -228,61 +314,30 @@ def run_suite(
     say = log or (lambda _msg: None)
     runner = Runner(workers, scheduler, progress=log is not None)  # checks the arguments first
     t0 = time.perf_counter()
-    suites = {}
-    for plant in PLANTS:
-        suites[plant] = generate_tasks(tasks_per_plant, plant, seed=0, settings=settings)
-        say(f"{plant}: {len(suites[plant])} tasks generated")
-    subs = {plant: suites[plant][:sweep_tasks] for plant in PLANTS}
-
-    def sweep(runner, controller, grid, params):
-        """Rows of a sweep for every plant: {plant: [sweep_row, ...]}, one batch for all."""
-        cells = [(plant, v) for plant in PLANTS for v in grid]
-        jobs = [
-            (t, controller, "clean", params(plant, v), settings)
-            for plant, v in cells
-            for t in subs[plant]
-        ]
-        res = iter(runner.map(_run, jobs, label=f"sweep {controller}"))
-        rows: dict[str, list] = {plant: [] for plant in PLANTS}
-        for plant, v in cells:
-            rows[plant].append(sweep_row(v, [next(res) for _ in subs[plant]]))
-        return rows
-
-    sweeps, chosen = {}, {}
+    tuning, test = {}, {}
+    for plant in plants:
+        tuning[plant], test[plant] = suites(tasks_per_plant, tuning_tasks, plant, settings)
+        say(f"{plant}: {len(tuning[plant])} tuning and {len(test[plant])} test tasks generated")
     with runner:
-        rows_k = sweep(runner, "dr", K_VALUES, lambda plant, k: {"k": k})
-        for plant in PLANTS:
-            for row in rows_k[plant]:
-                say(f"{plant} sweep dr k={row['value']}: success {row['success_rate']:.0%}")
-        k_best = {plant: best_value(rows_k[plant]) for plant in PLANTS}
-        rows_a = sweep(
-            runner, "broyden", ALPHA_VALUES, lambda plant, a: {"k": k_best[plant], "alpha": a}
-        )
-        for plant in PLANTS:
-            for row in rows_a[plant]:
-                say(
-                    f"{plant} sweep broyden alpha={row['value']}: success {row['success_rate']:.0%}"
-                )
-            sweeps[plant] = {"dr_k": rows_k[plant], "broyden_alpha": rows_a[plant]}
-            chosen[plant] = {"k": k_best[plant], "alpha": best_value(rows_a[plant])}
-            say(f"{plant}: chosen k = {chosen[plant]['k']}, alpha = {chosen[plant]['alpha']}")
-
+        chosen, sweeps = tune(runner, tuning, settings, controllers, log)
+        t_tune = time.perf_counter() - t0
         jobs = [
-            (t, c, cond, params_for(c, chosen[plant]), settings)
-            for plant in PLANTS
-            for t in suites[plant]
-            for c in CONTROLLERS
+            (t, c, cond, chosen[plant][c], settings, None)
+            for plant in plants
+            for t in test[plant]
+            for c in controllers
             for cond in CONDITIONS
         ]
-        results = runner.map(_run, jobs, label="runs")
+        results = runner.map(_run, jobs, label="test runs")
         say(f"{len(results)} runs ({(time.perf_counter() - t0) / 60:.1f} min so far)")
         environments = runner.environments
 
     from .results import results_payload
 
     payload = results_payload(
-        settings, sweeps, chosen, results, time.perf_counter() - t0, sweep_tasks=sweep_tasks
-    )
+        settings, sweeps, chosen, results, time.perf_counter() - t0, tuning_tasks=tuning_tasks,
+        plants=list(plants), controllers=list(controllers), tuning_time_s=t_tune,
+    )  # fmt: skip
     payload["machine"]["workers"] = environments
     for env in environments:
         if env["numpy"] != payload["machine"]["numpy"]:
@@ -290,4 +345,4 @@ def run_suite(
                 f"warning: {env['processes']} worker process(es) ran NumPy {env['numpy']}, "
                 f"this process has {payload['machine']['numpy']}: results may differ in the last bits"
             )
-    return suites, payload
+    return tuning, test, payload

@@ -1,11 +1,20 @@
 """The benchmark's task suites: rods, grasps, servoed nodes and reachable targets.
 
 Tasks are generated from a fixed seed by moving the grippers of the plant
-itself to a random configuration and recording the servoed points there, so
-every target is reachable by construction (by the plant's own motion from the
-start). The mix covers 1-3 servoed points, position grippers at both ends
-(law (11)) and a pose gripper with an anchored end (law (13)), straight and
-curved rest shapes.
+itself from rest through random waypoints and recording the servoed points at
+the end, so every target is reachable by construction (by the plant's own
+motion from the start). Five families (:data:`FAMILIES`):
+
+* ``line-ends`` / ``line-pose``: one straight move in gripper space, with position
+  grippers at both ends (law (11)) or a pose gripper and a clamped end (law (13));
+* ``walk-ends`` / ``walk-pose``: the same grasps, driven along a random walk of
+  :data:`WALK_LEGS` legs;
+* ``hard``: two pose grippers at the ends and 3 or 4 servoed nodes: more features
+  than an offline Jacobian can follow on a nearly inextensible rod (the family the
+  validity chapter marks hard).
+
+Each plant has a tuning suite and a test suite drawn with different seeds
+(:data:`TUNING_SEED`, :data:`TEST_SEED`), fixed before any tuning.
 """
 
 from __future__ import annotations
@@ -19,16 +28,21 @@ from numpy.typing import NDArray
 
 from ..geometry import arc_rod, imperfect_rest
 from ..loop import LoopSettings
-from ..plants import ARAPRod, ElasticRod
+from ..plants import ARAPRod, ElasticRod, PlantError
 from ..rig import Rig
 
 __all__ = [
+    "BUDGETS",
+    "FAMILIES",
     "IMPERFECTION",
     "MAX_TASK_STRAIN",
     "PLANTS",
     "SETTINGS",
     "STEP_BUDGET",
     "SUCCESS_TOL",
+    "TEST_SEED",
+    "TUNING_SEED",
+    "WALK_LEGS",
     "Settings",
     "Task",
     "drive",
@@ -37,13 +51,21 @@ __all__ = [
     "make_plant",
     "same_task",
     "save_tasks",
+    "suites",
 ]
 
-PLANTS = ("arap", "elastic")
+PLANTS = ("arap", "elastic", "mujoco")
+FAMILIES = ("line-ends", "line-pose", "walk-ends", "walk-pose", "hard")
 #: Success: the error norm ||e_s|| (true, over all servoed points) below this [m] ...
 SUCCESS_TOL = 1e-3
-#: ... within this many control steps.
-STEP_BUDGET = 300
+#: ... within this many control steps (every run is given the largest; a run stops at success).
+STEP_BUDGET = 1200
+#: The budgets the headline reports [steps]: 30 s and 120 s of control at dt = 0.1 s.
+BUDGETS = (300, 1200)
+#: Random-walk legs of the ``walk`` families.
+WALK_LEGS = 5
+#: Seeds of the tuning and the test suites (fixed before tuning).
+TUNING_SEED, TEST_SEED = 101, 202
 #: Tasks whose goal shape strains any edge by more than this are redrawn.
 MAX_TASK_STRAIN = 0.005
 #: Sideways deviation [m] of a task's rest shape from its nominal arc (see :func:`asap.imperfect_rest`).
@@ -106,14 +128,20 @@ class Task:
 
     id: int
     plant: str
-    family: str  # "ends" (law 11) or "pose" (law 13)
+    family: str  # one of FAMILIES
     curvature: float  # total turning of the rest arc [rad]; 0 = straight
     servoed: list[int]
     gripped: list[int] | None
     grippers: list[list[int]] | None
     anchored: list[int]
-    goal_state: list[list[float]]  # gripper positions or poses that produced the targets
+    waypoints: list  # gripper states the drive passed through; the last one made the targets
     targets: list[list[float]]
+    split: str = "test"  # "tuning" or "test"
+
+    @property
+    def goal_state(self) -> list:
+        """The gripper state that produced the targets (the last waypoint)."""
+        return self.waypoints[-1]
 
     def rest(self, settings: Settings = SETTINGS) -> NDArray[np.float64]:
         """The rod's rest shape: the arc of :func:`asap.arc_rod`, a micrometre off it
@@ -137,7 +165,7 @@ class Task:
 _TASK_TYPES = {
     "id": int, "plant": str, "family": str, "curvature": (int, float), "servoed": list,
     "gripped": (list, type(None)), "grippers": (list, type(None)), "anchored": list,
-    "goal_state": list, "targets": list,
+    "waypoints": list, "targets": list, "split": str,
 }  # fmt: skip
 
 
@@ -155,56 +183,133 @@ def _task_from_dict(d: object, where: str) -> Task:
             raise ValueError(
                 f"{where}: task key {key!r} has the wrong type ({type(d[key]).__name__})"
             )
-    if d["plant"] not in PLANTS or d["family"] not in ("ends", "pose"):
-        raise ValueError(f"{where}: unknown plant {d['plant']!r} or family {d['family']!r}")
+    if (
+        d["plant"] not in PLANTS
+        or d["family"] not in FAMILIES
+        or d["split"] not in ("tuning", "test")
+    ):
+        raise ValueError(
+            f"{where}: unknown plant {d['plant']!r}, family {d['family']!r} or split {d['split']!r}"
+        )
     return Task(**d)
 
 
 def make_plant(kind: str, rest: NDArray[np.float64], constrained, settings: Settings = SETTINGS):
-    """The simulated rod: ``"arap"`` (the paper's simulation model) or ``"elastic"``."""
+    """The simulated rod: ``"arap"`` (the paper's simulation model), ``"elastic"`` (the
+    discrete elastic rod) or ``"mujoco"`` (MuJoCo's rod at the same stiffness).
+
+    The benchmark's plants report a solve that did not settle (``converged`` False,
+    recorded per step) rather than raise: a task whose drive does not settle is
+    redrawn, and a run goes on.
+    """
     if kind == "arap":
         return ARAPRod(rest, constrained)
     if kind == "elastic":
         return ElasticRod(rest, constrained, EA=settings.EA, EI=settings.EI)
-    raise ValueError(f"unknown plant {kind!r}: use 'arap' or 'elastic'")
+    if kind == "mujoco":
+        from ..plants import MujocoRod
+
+        return MujocoRod(rest, constrained, EA=settings.EA, EI=settings.EI, raise_on_failure=False)
+    raise ValueError(f"unknown plant {kind!r}: use one of {', '.join(PLANTS)}")
 
 
 def drive(
-    plant, task: Task, start: NDArray[np.float64], goal: NDArray[np.float64], moves: int, lengths
+    plant, task: Task, start: NDArray[np.float64], waypoints, moves: int, lengths
 ) -> NDArray[np.float64]:
-    """Move the plant's grippers along a straight line in gripper space; return the final shape."""
+    """Move the plant's grippers from ``start`` through the ``waypoints`` (straight legs in gripper
+    space, ``moves`` equal moves per leg); return the final shape."""
     rig = task.rig
     anchors = plant.shape[list(rig.anchored)]
     q = plant.shape
-    for s in np.linspace(0.0, 1.0, moves + 1)[1:]:
-        q = plant.equilibrium(rig.place((1 - s) * start + s * goal, anchors, lengths))
+    a = np.asarray(start, dtype=float)
+    for w in waypoints:
+        b = np.asarray(w, dtype=float)
+        for s in np.linspace(0.0, 1.0, moves + 1)[1:]:
+            q = plant.equilibrium(rig.place((1 - s) * a + s * b, anchors, lengths))
+        a = b
     return q
 
 
-def generate_tasks(
-    count: int, plant: str, seed: int = 0, settings: Settings = SETTINGS
-) -> list[Task]:
-    """``count`` reachable tasks for one plant, from a fixed seed.
+def _grasp(family: str, n: int):
+    if family.endswith("ends"):
+        return [0, n - 1], None, [], np.arange(2, n - 2)
+    if family.endswith("pose"):
+        return None, [[n - 2, n - 1]], [0, 1], np.arange(4, n - 3)
+    return None, [[0, 1], [n - 2, n - 1]], [], np.arange(4, n - 4)  # hard: two pose grippers
 
-    Each task: a family (half "ends": position grippers at nodes 0 and n-1;
-    half "pose": a pose gripper at (n-2, n-1) and nodes 0, 1 anchored), a rest
-    arc (straight in half the tasks, else a random turning in [-2, 2] rad; a
-    micrometre off it, :func:`asap.imperfect_rest`), 1-3 servoed nodes at
-    random, and a random gripper goal (ends: each gripper moved by up to
-    0.25 m, keeping the grippers no farther apart than 0.97 of the rod's rest
-    chord so it is not pulled taut; pose: moved by up to 0.2 m and turned by up
-    to 0.8 rad). The plant is driven there in 40 moves from its rest shape and
-    the servoed positions are recorded as the targets. Tasks whose drive fails
-    to converge, or whose goal shape strains an edge by more than 0.5 %, are
-    redrawn, at most :data:`MAX_DRAWS_PER_TASK` times per task.
+
+def _fits(family: str, rig, rest, state) -> bool:
+    """The grippers stay no farther apart than 0.97 of the rod's rest chord (the rod is not pulled
+    taut), and a pose gripper turns by at most 1.2 rad from its rest angle."""
+    start = rig.state(rest)
+    if rig.law == 13 and np.abs(state[:, 2] - start[:, 2]).max() > 1.2:
+        return False
+    if rig.n_grippers == 2:
+        chord = np.hypot(*(rest[-1] - rest[0]))
+        return bool(np.hypot(*(state[1, :2] - state[0, :2])) <= 0.97 * chord)
+    return True
+
+
+def _waypoints(family: str, rng, start, rig, rest) -> list | None:
+    if family.startswith("line"):
+        if rig.law == 11:
+            goal = start + rng.uniform(-0.25, 0.25, size=start.shape)
+        else:
+            goal = start + np.r_[rng.uniform(-0.2, 0.2, size=2), rng.uniform(-0.8, 0.8)][None]
+        return [goal] if _fits(family, rig, rest, goal) else None
+    if family.startswith("walk"):
+        out, at = [], start
+        for _ in range(WALK_LEGS):
+            if rig.law == 11:
+                step = rng.uniform(-0.1, 0.1, size=start.shape)
+            else:
+                step = np.r_[rng.uniform(-0.08, 0.08, size=2), rng.uniform(-0.35, 0.35)][None]
+            at = at + step
+            if not _fits(family, rig, rest, at):
+                return None
+            out.append(at)
+        return out
+    move = np.c_[rng.uniform(-0.15, 0.15, size=(2, 2)), rng.uniform(-0.6, 0.6, size=2)]  # hard
+    goal = start + move
+    return [goal] if _fits(family, rig, rest, goal) else None
+
+
+def generate_tasks(
+    count: int,
+    plant: str,
+    seed: int = TEST_SEED,
+    settings: Settings = SETTINGS,
+    split: str = "test",
+    families: tuple[str, ...] = FAMILIES,
+) -> list[Task]:
+    """``count`` reachable tasks for one plant, from a fixed seed, the families in turn.
+
+    Each task: a family (:data:`FAMILIES`, in turn), a rest arc (straight in half the
+    tasks, else a random turning in [-2, 2] rad; a micrometre off it,
+    :func:`asap.imperfect_rest`), servoed nodes at random, at least 3 apart (1-3; 3-4
+    for ``hard``), and gripper waypoints (``line``: one move, each position gripper
+    by up to 0.25 m, a pose gripper by up to 0.2 m and 0.8 rad; ``walk``:
+    :data:`WALK_LEGS` legs of up to 0.1 m (position) or 0.08 m and 0.35 rad (pose);
+    ``hard``: each pose gripper by up to 0.15 m and 0.6 rad), the grippers kept no
+    farther apart than 0.97 of the rest chord and a pose gripper within 1.2 rad of its
+    rest angle. The plant is driven there from rest (40 moves per leg) and the servoed
+    positions are the targets. Tasks whose drive fails to settle, or whose goal shape
+    strains an edge by more than 0.5 %, are redrawn, at most
+    :data:`MAX_DRAWS_PER_TASK` times per task.
 
     Raises
     ------
     ValueError
-        If the settings make acceptable tasks too rare (every draw rejected).
+        For an unknown plant, family or split, or if the settings make acceptable
+        tasks too rare (every draw rejected).
     """
     if plant not in PLANTS:
-        raise ValueError(f"unknown plant {plant!r}: use 'arap' or 'elastic'")
+        raise ValueError(f"unknown plant {plant!r}: use one of {', '.join(PLANTS)}")
+    if split not in ("tuning", "test"):
+        raise ValueError(f"split must be 'tuning' or 'test', got {split!r}")
+    bad = [f for f in families if f not in FAMILIES]
+    if bad or not families:
+        raise ValueError(f"unknown families {bad}: use some of {', '.join(FAMILIES)}")
     rng = np.random.default_rng([seed, PLANTS.index(plant)])
     n = settings.n
     tasks: list[Task] = []
@@ -215,46 +320,63 @@ def generate_tasks(
             raise ValueError(
                 f"generate_tasks rejected {draws - 1} draws in a row for task {len(tasks)}: with these "
                 f"settings ({settings}) nearly every goal strains the rod by more than "
-                f"{MAX_TASK_STRAIN:.1%} or fails to converge; use a stiffer or longer rod"
+                f"{MAX_TASK_STRAIN:.1%} or fails to settle; use a stiffer or longer rod"
             )
-        family = "ends" if len(tasks) % 2 == 0 else "pose"
+        family = families[len(tasks) % len(families)]
         curvature = 0.0 if rng.random() < 0.5 else float(rng.uniform(-2.0, 2.0))
-        k = int(rng.integers(1, 4))
-        if family == "ends":
-            gripped, grippers, anchored = [0, n - 1], None, []
-            pool = np.arange(2, n - 2)
-        else:
-            gripped, grippers, anchored = None, [[n - 2, n - 1]], [0, 1]
-            pool = np.arange(4, n - 3)
+        gripped, grippers, anchored, pool = _grasp(family, n)
+        k = int(rng.integers(3, 5)) if family == "hard" else int(rng.integers(1, 4))
         servoed = sorted(int(i) for i in rng.choice(pool, size=k, replace=False))
         if min(np.diff(servoed), default=99) < 3:
             continue
         task = Task(
-            len(tasks), plant, family, curvature, servoed, gripped, grippers, anchored, [], []
+            len(tasks),
+            plant,
+            family,
+            curvature,
+            servoed,
+            gripped,
+            grippers,
+            anchored,
+            [],
+            [],
+            split,
         )
         rest = task.rest(settings)
         rig = task.rig
-        p = make_plant(plant, rest, rig, settings)
         start = rig.state(rest)
-        lengths = rig.grip_lengths(rest)
-        if family == "ends":
-            goal = start + rng.uniform(-0.25, 0.25, size=(2, 2))
-            chord = np.hypot(*(rest[-1] - rest[0]))
-            if np.hypot(*(goal[1] - goal[0])) > 0.97 * chord:
-                continue
-        else:
-            goal = start + np.r_[rng.uniform(-0.2, 0.2, size=2), rng.uniform(-0.8, 0.8)][None]
-        q = drive(p, task, start, goal, 40, lengths)
+        waypoints = _waypoints(family, rng, start, rig, rest)
+        if waypoints is None:
+            continue
+        p = make_plant(plant, rest, rig, settings)
+        try:
+            q = drive(p, task, start, waypoints, 40, rig.grip_lengths(rest))
+        except PlantError:
+            continue
         if not getattr(p, "converged", True) or not np.all(np.isfinite(q)):
             continue
         edges = np.hypot(*np.diff(q, axis=0).T) / np.hypot(*np.diff(rest, axis=0).T)
         if np.abs(edges - 1.0).max() > MAX_TASK_STRAIN:
             continue  # the goal would stretch or squash the rod: not a shape-servoing task
-        task.goal_state = goal.tolist()
+        task.waypoints = [np.asarray(w).tolist() for w in waypoints]
         task.targets = q[servoed].tolist()
         tasks.append(task)
         draws = 0
     return tasks
+
+
+def suites(
+    count: int, tuning: int, plant: str, settings: Settings = SETTINGS
+) -> tuple[list[Task], list[Task]]:
+    """The tuning and the test suite of a plant: ``(tuning, test)`` task lists.
+
+    Drawn by :func:`generate_tasks` with :data:`TUNING_SEED` and :data:`TEST_SEED`:
+    the two never share a draw, and the test suite is fixed before any tuning.
+    """
+    return (
+        generate_tasks(tuning, plant, TUNING_SEED, settings, split="tuning"),
+        generate_tasks(count, plant, TEST_SEED, settings, split="test"),
+    )
 
 
 def save_tasks(tasks: Iterable[Task], path: str) -> None:
@@ -285,7 +407,7 @@ def same_task(a: Task, b: Task, atol: float = 1e-9) -> bool:
         return False
     for key in da:
         x, y = da[key], db[key]
-        if key in ("curvature", "goal_state", "targets"):
+        if key in ("curvature", "waypoints", "targets"):
             xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
             if xa.shape != ya.shape or not np.allclose(xa, ya, rtol=0.0, atol=atol):
                 return False

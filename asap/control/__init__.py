@@ -3,11 +3,20 @@
 from .inverse import DAMPING, damped_pinv
 from .law import JacobianSource, OfflineStep, ShapeController, limit_command
 from .registry import CONTROLLERS, make_controller
-from .sources import Broyden, DiminishingRigidity, OfflineASAP, OnlineARAP, Oracle
+from .sources import (
+    AdaptiveASAP,
+    Broyden,
+    DiminishingRigidity,
+    OfflineASAP,
+    OnlineARAP,
+    Oracle,
+    RestARAP,
+)
 
 __all__ = [
     "CONTROLLERS",
     "DAMPING",
+    "AdaptiveASAP",
     "Broyden",
     "DiminishingRigidity",
     "JacobianSource",
@@ -15,6 +24,7 @@ __all__ = [
     "OfflineStep",
     "OnlineARAP",
     "Oracle",
+    "RestARAP",
     "ShapeController",
     "damped_pinv",
     "limit_command",

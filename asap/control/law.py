@@ -49,7 +49,8 @@ class JacobianSource(Protocol):
     ``[x, y, beta]`` (law (13)). A source may also have
 
     * ``observe(shape, gripper_state)``: called by :func:`asap.simulate` every
-      step with the (noisy, delayed) sensed full shape and the grippers' state.
+      step with the (noisy, delayed) sensed full shape and the grippers' state;
+    * ``error(e)``: called by the law with the error vector it is about to act on.
 
     ``constant`` says the Jacobian never changes (the law then forms ``-K J^+``
     once); ``senses_whole_rod`` says the source needs every node measured at
@@ -451,6 +452,9 @@ class ShapeController:
                     self._condition, self._condition_state = None, gripper_poses
                 return self._limit(v)
         e = self.error(q_s, q_sd)
+        feedback = getattr(self._source, "error", None)
+        if feedback is not None:
+            feedback(e)
         if self._source.constant and isinstance(self._feature, (Positions, Points)):
             if self._kpinv is None:  # law (11)'s constant matrix -K J^#
                 P, self._kpinv_condition = damped_pinv(self.jacobian(), self._damping)

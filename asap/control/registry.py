@@ -9,12 +9,20 @@ from numpy.typing import ArrayLike
 from .._checks import as_rest
 from ..rig import Rig
 from .law import ShapeController, _rig_from
-from .sources import Broyden, DiminishingRigidity, OfflineASAP, OnlineARAP, Oracle
+from .sources import (
+    AdaptiveASAP,
+    Broyden,
+    DiminishingRigidity,
+    OfflineASAP,
+    OnlineARAP,
+    Oracle,
+    RestARAP,
+)
 
 __all__ = ["CONTROLLERS", "make_controller"]
 
 #: The names :func:`make_controller` knows, in the order the book reports them.
-CONTROLLERS = ("asap", "dr", "broyden", "arap", "oracle")
+CONTROLLERS = ("asap", "arap-rest", "asap-adaptive", "dr", "broyden", "arap", "oracle")
 
 
 def make_controller(
@@ -31,16 +39,21 @@ def make_controller(
     plant=None,
     k: float = 5.0,
     alpha: float = 0.5,
+    min_step: float = 5e-3,
+    trust: float = 1.0,
     feature: str = "position",
     weights=None,
+    damping: float | None = None,
 ) -> ShapeController:
     """Build the law ``v = -K J^+ e`` (eqs. (11), (13)) with a Jacobian source chosen by name.
 
     Parameters
     ----------
-    name : {"asap", "dr", "broyden", "arap", "oracle"}
-        The offline ASAP Jacobian of eq. (9), diminishing rigidity, Broyden
-        (adaptive), online ARAP, or the plant's own Jacobian (needs ``plant``).
+    name : {"asap", "arap-rest", "asap-adaptive", "dr", "broyden", "arap", "oracle"}
+        The offline ASAP Jacobian of eq. (9); the ARAP Jacobian at rest (constant);
+        ASAP with a guarded Broyden correction; diminishing rigidity; Broyden
+        (adaptive, from diminishing rigidity); online ARAP; or the plant's own
+        Jacobian (needs ``plant``).
     rest : array_like
         ``(n, 2)`` rest shape.
     servoed : sequence of int
@@ -54,7 +67,11 @@ def make_controller(
     k : float, optional
         Diminishing-rigidity decay (1/m), for ``"dr"`` and ``"broyden"``.
     alpha : float, optional
-        Broyden rate, for ``"broyden"``.
+        Broyden rate, for ``"broyden"`` and ``"asap-adaptive"``.
+    min_step, trust : float, optional
+        Safeguards of ``"asap-adaptive"`` (:class:`asap.AdaptiveASAP`).
+    damping : float, optional
+        The law's singularity-robust threshold (default :data:`asap.control.DAMPING`).
     feature, weights
         As :class:`asap.ShapeController`.
 
@@ -81,6 +98,10 @@ def make_controller(
     c = as_rest(rest, rig.closed)
     if name == "asap":
         src = OfflineASAP(c, rig, servoed)
+    elif name == "arap-rest":
+        src = RestARAP(c, rig, servoed)
+    elif name == "asap-adaptive":
+        src = AdaptiveASAP(c, rig, servoed, alpha=alpha, min_step=min_step, trust=trust)
     elif name == "dr":
         src = DiminishingRigidity(c, rig, servoed, k=k)
     elif name == "broyden":
@@ -91,4 +112,7 @@ def make_controller(
         if plant is None:
             raise ValueError("the oracle controller needs the plant")
         src = Oracle(plant, c, rig, servoed)
-    return ShapeController(c, servoed, rig, gain=gain, feature=feature, weights=weights, source=src)
+    extra = {} if damping is None else {"damping": damping}
+    return ShapeController(
+        c, servoed, rig, gain=gain, feature=feature, weights=weights, source=src, **extra
+    )

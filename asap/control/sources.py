@@ -14,6 +14,11 @@
   shape sensed).
 * :class:`Oracle`: the plant's own Jacobian at its true current state (what a
   perfect model would give this law; not a method, and not a bound on success).
+* :class:`RestARAP`: the ARAP Jacobian at the rest shape, constant: as offline
+  and as cheap as the paper's, from the other model.
+* :class:`AdaptiveASAP`: the offline ASAP Jacobian corrected by Broyden updates,
+  with the safeguards against noise the adaptive literature uses (a minimum
+  motion before an update, a bound on the correction, a reset on divergence).
 
 Every source gives the Jacobian with respect to the actuated coordinates:
 the gripped-node coordinates (law (11)) or the gripper poses (law (13)).
@@ -26,13 +31,21 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_nodes, as_points, as_positive, as_rest, dofs, frozen
+from .._checks import as_count, as_nodes, as_points, as_positive, as_rest, dofs, frozen
 from ..geometry import S
 from ..jacobian import gripper_poses_jacobian, servo_jacobian
 from ..model import ASAPModel
 from ..rig import Rig
 
-__all__ = ["Broyden", "DiminishingRigidity", "OfflineASAP", "OnlineARAP", "Oracle"]
+__all__ = [
+    "AdaptiveASAP",
+    "Broyden",
+    "DiminishingRigidity",
+    "OfflineASAP",
+    "OnlineARAP",
+    "Oracle",
+    "RestARAP",
+]
 
 
 class _Source:
@@ -329,3 +342,139 @@ class Oracle(_Source):
         if self._J is None:
             raise ValueError("the oracle has not observed the plant yet")
         return self._J
+
+
+class RestARAP(_Source):
+    """The ARAP Jacobian at the rest shape, computed once: a second constant, offline Jacobian.
+
+    The servo Jacobian of the ARAP energy (eq. (1) with rotations, eq. (14))
+    linearised at the rest shape: ``-(H_uu)^-1 H_ug`` of the ARAP Hessian there
+    (:meth:`asap.ARAPRod.equilibrium_jacobian` at rest), composed with J_gp of
+    eq. (12) for pose grippers. As offline and as cheap at run time as the
+    paper's J_sg of eq. (9); unlike ASAP, the ARAP model resists stretching.
+    Needs only the servoed points.
+    """
+
+    def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int]) -> None:
+        super().__init__(rest, rig, servoed)
+        from ..plants import ARAPRod
+
+        model = ARAPRod(self.rest, rig)
+        cols = np.arange(2 * len(rig.held))
+        self.J_rest = frozen(model.equilibrium_jacobian()[dofs(self.servoed)][:, cols])
+        self.constant = rig.law == 11
+
+    def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
+        return self._compose(self.J_rest, gripper_state)
+
+
+class AdaptiveASAP(_Source):
+    """The offline ASAP Jacobian with a Broyden-updated correction, guarded against noise.
+
+    ``J = J_ASAP(beta) + C``: the paper's Jacobian (eq. (9), composed with eq. (12)
+    at the current gripper poses) plus a correction C, zero at first, updated from
+    observed motions with Broyden's rule ``C <- C + alpha (dx - J dq) dq^T / (dq^T dq)``
+    (Navarro-Alarcon et al.), where ``dq`` and ``dx`` are the changes of the actuated
+    coordinates and of the servoed positions since the last update. Three
+    safeguards:
+
+    * **minimum motion**: an update waits until the grippers moved by at least
+      ``min_step`` [m] (rotations count with the rod's length as lever arm) since
+      the last one, so that noise on the measured ``dx`` stays small against the
+      motion (the secant's baseline grows instead of the noise being divided by a
+      tiny step);
+    * **trust bound**: the correction is scaled down to at most ``trust`` times
+      the size (Frobenius norm) of the ASAP Jacobian;
+    * **reset on divergence**: when the error norm grew by more than
+      ``reset`` (relative) over the last ``window`` observations, C returns to zero:
+      the offline model again.
+
+    Needs only the servoed points and the grippers' state.
+
+    Parameters
+    ----------
+    rest, rig, servoed
+        As :class:`OfflineASAP`.
+    alpha : float, optional
+        Broyden rate, in (0, 1].
+    min_step : float, optional
+        Minimum gripper motion [m] between two updates.
+    trust : float, optional
+        Largest correction, relative to the ASAP Jacobian.
+    reset : float, optional
+        Relative growth of ``||e||`` over ``window`` steps that resets the correction.
+    window : int, optional
+        Steps over which the growth is measured.
+    """
+
+    def __init__(
+        self,
+        rest: ArrayLike,
+        rig: Rig,
+        servoed: Sequence[int],
+        alpha: float = 0.5,
+        min_step: float = 5e-3,
+        trust: float = 1.0,
+        reset: float = 0.5,
+        window: int = 10,
+    ) -> None:
+        super().__init__(rest, rig, servoed)
+        self.offline = OfflineASAP(self.rest, rig, self.servoed)
+        self.alpha = as_positive(alpha, "the Broyden rate alpha")
+        if self.alpha > 1:
+            raise ValueError(f"the Broyden rate alpha must be in (0, 1], got {alpha!r}")
+        self.min_step = as_positive(min_step, "min_step", allow_zero=True)
+        self.trust = as_positive(trust, "trust")
+        self.reset_growth = as_positive(reset, "reset")
+        self.window = as_count(window, "window", minimum=1)
+        lever = float(np.sum(np.hypot(*np.diff(self.rest, axis=0).T)))
+        w = np.ones(rig.gripper_dof)
+        if rig.law == 13:
+            w[2] = lever  # a turn of 1 rad moves the rod's far end by about its length
+        self._metric = np.tile(w, rig.n_grippers)
+        self._C: NDArray[np.float64] | None = None
+        self._anchor = None  # (servoed positions, actuated state) at the last update
+        self._errors: list[float] = []
+        self.resets = 0
+        self.updates = 0
+
+    def _base(self, gripper_state) -> NDArray[np.float64]:
+        return self.offline.jacobian(None, gripper_state)
+
+    def observe(self, shape: ArrayLike, gripper_state: ArrayLike) -> None:
+        """Update the correction from the motion since the last update (when it is large enough)."""
+        x = as_points(shape, "shape", n=len(self.rest))[list(self.servoed)].ravel()
+        state = np.asarray(gripper_state, dtype=float)
+        g = state.ravel()
+        if self._C is None:
+            self._C = np.zeros_like(self._base(state if self.rig.law == 13 else None))
+            self._anchor = (x, g)
+            return
+        dq = g - self._anchor[1]
+        if float(np.linalg.norm(dq * self._metric)) < self.min_step:
+            return
+        dx = x - self._anchor[0]
+        J = self._base(state if self.rig.law == 13 else None) + self._C
+        nq = float(dq @ dq)
+        C = self._C + self.alpha * np.outer(dx - J @ dq, dq) / nq
+        size = float(np.linalg.norm(J - self._C))
+        norm = float(np.linalg.norm(C))
+        if norm > self.trust * size:
+            C *= self.trust * size / norm
+        self._C = C
+        self._anchor = (x, g)
+        self.updates += 1
+
+    def error(self, e: NDArray[np.float64]) -> None:
+        """The law's error at each step: a growth by more than ``reset`` over ``window`` steps resets."""
+        self._errors.append(float(np.linalg.norm(e)))
+        if len(self._errors) > self.window:
+            old = self._errors[-1 - self.window]
+            if self._C is not None and self._errors[-1] > (1.0 + self.reset_growth) * old:
+                self._C = np.zeros_like(self._C)
+                self._errors.clear()
+                self.resets += 1
+
+    def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
+        J = self._base(gripper_state)
+        return J if self._C is None else J + self._C

@@ -1,0 +1,67 @@
+"""The statistics of asap.stats against textbook values and their definitions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from asap.stats import bootstrap_median, holm, mcnemar, wilson_interval
+
+
+def test_wilson_interval_textbook_values():
+    # Newcombe (1998), table I: 81/263 -> 0.2553 to 0.3662 (95 %); 15/148 -> 0.0624 to 0.1605
+    lo, hi = wilson_interval(81, 263)
+    assert (round(lo, 4), round(hi, 4)) == (0.2553, 0.3662)
+    lo, hi = wilson_interval(15, 148)
+    assert (round(lo, 4), round(hi, 4)) == (0.0624, 0.1605)
+    # the bounds at 0 and at n successes stay inside [0, 1] and are not degenerate
+    lo, hi = wilson_interval(0, 20)
+    assert lo == 0.0 and 0.1 < hi < 0.2
+    lo, hi = wilson_interval(20, 20)
+    assert hi == 1.0 and 0.8 < lo < 0.9
+    with pytest.raises(ValueError):
+        wilson_interval(5, 3)
+    with pytest.raises(ValueError):
+        wilson_interval(1, 3, confidence=1.5)
+
+
+def test_wilson_coverage_by_simulation():
+    rng = np.random.default_rng(0)
+    p, n = 0.7, 60
+    hits = 0
+    for _ in range(2000):
+        lo, hi = wilson_interval(int(rng.binomial(n, p)), n)
+        hits += lo <= p <= hi
+    assert 0.92 < hits / 2000 < 0.97  # Wilson coverage oscillates near the nominal 0.95 with n
+
+
+def test_mcnemar_counts_only_the_discordant_tasks():
+    a = [True] * 10 + [False] * 5 + [True] * 7 + [False] * 3
+    b = [True] * 10 + [False] * 5 + [False] * 7 + [True] * 3
+    r = mcnemar(a, b)
+    assert (r["b10"], r["b01"], r["n"]) == (7, 3, 25)
+    # two-sided exact binomial p for 7 of 10: 2 * P(X >= 7) = 2 * 176 / 1024
+    assert r["p"] == pytest.approx(2 * sum(math.comb(10, k) for k in range(7, 11)) / 1024)
+    assert mcnemar([True, False], [True, False])["p"] == 1.0
+    assert mcnemar([True] * 12, [False] * 12)["p"] == pytest.approx(2 / 4096)
+    with pytest.raises(ValueError, match="paired"):
+        mcnemar([True], [True, False])
+
+
+def test_holm_step_down():
+    np.testing.assert_allclose(holm([0.01, 0.04, 0.03]), [0.03, 0.06, 0.06])
+    np.testing.assert_allclose(holm([0.2, 0.001]), [0.2, 0.002])
+    np.testing.assert_allclose(holm([0.5, 0.6, 0.9]), [1.0, 1.0, 1.0])  # monotone in the p order
+    assert holm([]).size == 0
+
+
+def test_bootstrap_median_is_seeded_and_brackets_the_median():
+    x = np.random.default_rng(1).exponential(size=101)
+    m, lo, hi = bootstrap_median(x, seed=3)
+    assert m == np.median(x) and lo <= m <= hi
+    assert bootstrap_median(x, seed=3) == (m, lo, hi)
+    assert bootstrap_median([5.0]) == (5.0, 5.0, 5.0)
+    with pytest.raises(ValueError):
+        bootstrap_median([])
