@@ -67,10 +67,42 @@ latex:
   latex_engine: xelatex
 
 sphinx:
+  # the API reference chapter (book/api*.md) is generated from the docstrings; napoleon reads
+  # their numpydoc sections
+  extra_extensions:
+    - sphinx.ext.autodoc
+    - sphinx.ext.autosummary
+    - sphinx.ext.napoleon
   local_extensions:
     mathjax_offline: book/_ext
     widgets_offline: book/_ext
+    bibstyle_authoryear: book/_ext
+    asap_api: book/_ext
   config:
+    # book/_static/asap.css: the size of code in the column, and the tables of asap.report
+    html_static_path: [book/_static]
+    html_css_files: [asap.css]
+    # bibliography labels in the author-year form of the citations (book/_ext/bibstyle_authoryear.py)
+    bibtex_default_style: authoryear
+    autodoc_member_order: bysource
+    autodoc_typehints: description
+    autodoc_typehints_description_target: documented_params
+    autosummary_generate: false
+    napoleon_google_docstring: false
+    napoleon_numpy_docstring: true
+    napoleon_use_rtype: false
+    # the docstrings' type phrases: words of numpydoc, not classes to link to
+    napoleon_preprocess_types: true
+    napoleon_type_aliases:
+      array_like: ":emphasis:`array_like`"
+      sequence: ":emphasis:`sequence`"
+      sequences: ":emphasis:`sequences`"
+      callable: ":emphasis:`callable`"
+    # NumPy, SciPy and matplotlib are not documented in the book, and it is read offline (no
+    # intersphinx): their names in signatures and types are not links
+    nitpick_ignore_regex:
+      - [py:.*, "(numpy|np|scipy|matplotlib)\\..*"]
+      - [py:class, "(ArrayLike|NDArray|FuncAnimation)"]
     # MathJax 3.2.2 is copied into _build/html/_mathjax by book/_ext/mathjax_offline.py.
     # Sphinx prefixes a relative path with _static/, hence the leading "../".
     mathjax_path: ../_mathjax/tex-chtml.js

@@ -39,3 +39,13 @@ parts:
     numbered: false
     chapters:
       - file: book/bibliography
+      - file: book/api
+        sections:
+          - file: book/api/top
+          - file: book/api/control
+          - file: book/api/plants
+          - file: book/api/loop
+          - file: book/api/benchmark
+          - file: book/api/experiments
+          - file: book/api/report
+          - file: book/api/plots

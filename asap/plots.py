@@ -558,7 +558,7 @@ def _svg_icon(match: re.Match) -> str:
 
 
 def offline_jshtml(anim: FuncAnimation, **kw) -> str:
-    """The HTML player of ``anim`` (:meth:`FuncAnimation.to_jshtml`) with nothing to fetch from a network.
+    """The HTML player of ``anim`` (``FuncAnimation.to_jshtml``) with nothing to fetch from a network.
 
     matplotlib's player embeds every frame as a PNG but draws its buttons
     with Font Awesome icons from a CDN: offline the buttons are blank. This
@@ -584,15 +584,16 @@ def offline_jshtml(anim: FuncAnimation, **kw) -> str:
 # figures fit for the book: size, labels and legends, checked when shown
 # ----------------------------------------------------------------------------
 
-#: width of the book's content column [in]: 676 CSS pixels in a 1280-pixel-wide window, 7.04 in at
-#: the 96 CSS pixels per inch of a browser; ``tests/test_book_render.py`` measures it
+#: Width of the book's content column [in]. It is 676 CSS pixels in a 1280-pixel-wide window,
+#: 7.04 in at the 96 CSS pixels per inch of a browser (``tests/test_book_render.py`` measures it).
 BOOK_WIDTH_IN = 7.0
-#: width to draw a figure of the book at [in]: with the 0.1 in margins of a tight bounding box
-#: it fills the column
+#: Width to draw a figure of the book at [in]. With the 0.1 in margins of a tight bounding box
+#: it fills the column.
 FIGURE_WIDTH_IN = 6.8
-#: the smallest text a figure of the book may show, at the size it is shown [pt]
+#: The smallest text a figure of the book may show, at the size it is shown [pt].
 MIN_FONT_PT = 9.0
-#: matplotlib settings of the book's figures: 100 dpi, text of 9 pt and more
+#: The matplotlib settings of the book's figures (``matplotlib.rcParams``): 100 dpi, the
+#: figure width, text of 9 pt and more.
 BOOK_STYLE = {
     "figure.dpi": 100,
     "savefig.dpi": "figure",

@@ -238,7 +238,7 @@ class OnlineARAP(_Source):
     Hessian (:func:`asap.arap_hessian`) at the sensed shape: the
     equilibrium-tracking Jacobian of an ARAP model, as in shape servoing with
     online ARAP/FEM models; computed with the banded machinery of
-    :class:`asap.ARAPRod` (its :meth:`equilibrium_jacobian` at the sensed shape).
+    :class:`asap.ARAPRod` (its :meth:`~asap.ARAPRod.equilibrium_jacobian` at the sensed shape).
     Before the first observation it is the ARAP Jacobian at the rest shape.
     Needs every node sensed.
     """
