@@ -9,6 +9,16 @@ unresolvable, and check in the resulting DOM that MathJax typeset every
 equation: ``<mjx-container>`` elements are present, MathJax reported no TeX
 error, and no raw TeX (``$$``, ``\\begin{``, ...) is left in the text.
 
+A second browser check lays out every built page in a window of 1280 x 1000
+pixels (all pages in one browser run, served on ``localhost``, see
+``built_book.measure_pages``) and measures in its DOM what a reader would see
+wrong: a paragraph that starts with a table pipe (a Markdown table that was
+not rendered), a MathJax error, a traceback or stderr output, and a code
+line, output line or equation wider than its box (a horizontal scrollbar). It
+also checks that the content column is as wide as the figures of
+``asap.plots`` assume and that a code line of 88 characters fits it. A static
+check makes sure that the API reference documents every public name.
+
 Without a build the tests are skipped, except when the environment variable
 ``CI`` is ``true``: there a missing build is a failure. Without Chromium the
 browser tests are skipped.
@@ -16,14 +26,17 @@ browser tests are skipped.
 
 from __future__ import annotations
 
+import importlib
 import re
 from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
-from built_book import HTML, dump_dom
+from built_book import HTML, WINDOW, dump_dom, measure_pages
 from built_book import require_build as _require_build
+
+from asap.plots import BOOK_WIDTH_IN
 
 #: pages that must exist and contain display math: a prose chapter and a notebook
 REQUIRED_PAGES = ("book/problem.html", "notebooks/02_asap_energy.html")
@@ -205,3 +218,108 @@ def test_mathjax_typesets_every_equation_offline(rel):
     text = "".join(dom.text)
     left = {tex: text.count(tex) for tex in RAW_TEX if tex in text}
     assert not left, f"{rel}: raw TeX left in the typeset page: {left}"
+
+
+# ----------------------------------------------------- every page, laid out in a browser
+
+#: a code line of this many characters must fit the column (ruff formats the notebooks at 88)
+CODE_CHARS = 88
+
+
+def _is_redirect(page: Path) -> bool:
+    return 'http-equiv="Refresh"' in page.read_text(encoding="utf-8", errors="replace")[:2000]
+
+
+def _content_pages() -> list[str]:
+    """Every built page a reader opens (not the redirecting index), known at collection."""
+    found = set(REQUIRED_PAGES)
+    if HTML.is_dir():
+        found |= {
+            p.relative_to(HTML).as_posix()
+            for p in HTML.rglob("*.html")
+            if not p.relative_to(HTML).as_posix().startswith(("_", ".")) and not _is_redirect(p)
+        }
+    return sorted(found)
+
+
+@pytest.fixture(scope="module")
+def measured() -> dict[str, dict]:
+    _require_build(*REQUIRED_PAGES)
+    return measure_pages(_content_pages())
+
+
+@pytest.mark.parametrize("rel", _content_pages())
+def test_page_reads_well_in_a_browser(rel, measured):
+    m = measured.get(rel)
+    assert m is not None and "error" not in m, f"{rel}: not measured: {m}"
+    assert not m["pipes"], f"{rel}: paragraphs start with a table pipe (a raw table): {m['pipes']}"
+    assert m["math_errors"] == 0, f"{rel}: MathJax reported {m['math_errors']} error(s)"
+    assert not m["tracebacks"], f"{rel}: a traceback is shown: {m['tracebacks']}"
+    assert not m["stderr"], f"{rel}: stderr output is shown: {m['stderr']}"
+    wide = [
+        f"{w['kind']} {w['scroll']} px in {w['client']} px ({w['chars']} characters): {w['line']!r}"
+        for w in m["wide"]
+    ]
+    assert not wide, f"{rel}: wider than the column at {WINDOW[0]} px:\n  " + "\n  ".join(wide)
+
+
+def test_the_column_is_as_wide_as_the_figures_and_the_code_assume(measured):
+    columns = {rel: m["column"] for rel, m in measured.items()}
+    narrow = {rel: c for rel, c in columns.items() if c < 96 * BOOK_WIDTH_IN}
+    assert not narrow, (
+        f"at {WINDOW[0]} px the content column is narrower than the {BOOK_WIDTH_IN} in "
+        f"(= {96 * BOOK_WIDTH_IN:.0f} px) asap.plots draws for: {narrow}"
+    )
+    code = [m for m in measured.values() if m.get("code_px")]
+    assert code, "no page with a code cell was measured"
+    for m in code:
+        assert CODE_CHARS * m["char_px"] <= m["code_px"], (
+            f"a code line of {CODE_CHARS} characters needs {CODE_CHARS * m['char_px']:.0f} px; "
+            f"the code box is {m['code_px']:.0f} px wide ({m['code_font_px']} px type)"
+        )
+
+
+# --------------------------------------------------------------- the API reference
+
+
+#: the modules the API chapter covers; a name may be documented at the top level instead
+API_MODULES = (
+    "asap",
+    "asap.control",
+    "asap.plants",
+    "asap.loop",
+    "asap.benchmark",
+    "asap.report",
+    "asap.plots",
+    "asap.experiments.fig3",
+    "asap.experiments.table1",
+)
+
+
+def _documented() -> set[str]:
+    ids: set[str] = set()
+    for page in (HTML / "book" / "api").glob("*.html"):
+        ids |= set(re.findall(r'<dt class="sig sig-object py" id="([^"]+)"', page.read_text()))
+    return ids
+
+
+def test_the_api_reference_documents_every_public_name():
+    _require_build("book/api.html", "book/api/top.html")
+    ids = _documented()
+    missing = []
+    for name in API_MODULES:
+        module = importlib.import_module(name)
+        public = getattr(module, "__all__", None) or [
+            k for k, v in vars(module).items() if not k.startswith("_") and not _is_module(v)
+        ]
+        for attr in public:
+            obj = getattr(module, attr)
+            if _is_module(obj) or getattr(obj, "__module__", "").startswith("typing"):
+                continue
+            if f"{name}.{attr}" not in ids and f"asap.{attr}" not in ids:
+                missing.append(f"{name}.{attr}")
+    assert not missing, f"the API reference does not document: {missing}"
+
+
+def _is_module(obj) -> bool:
+    return type(obj).__name__ == "module"

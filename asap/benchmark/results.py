@@ -33,6 +33,7 @@ __all__ = [
     "write_results",
 ]
 
+#: Keys a results file must have (checked by :func:`write_results` and :func:`load_results`).
 RESULT_KEYS = (
     "settings", "success_tol", "conditions", "controllers", "sweep_setup", "sweeps", "chosen",
     "results", "table",

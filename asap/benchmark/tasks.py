@@ -39,6 +39,7 @@ __all__ = [
     "save_tasks",
 ]
 
+#: The two simulated rods of the benchmark: the ARAP rod and the elastic rod.
 PLANTS = ("arap", "elastic")
 #: Success: the error norm ||e_s|| (true, over all servoed points) below this [m] ...
 SUCCESS_TOL = 1e-3
@@ -97,6 +98,7 @@ class Settings:
         return cls(**{**d, "loop": LoopSettings.from_dict(d["loop"])})
 
 
+#: The benchmark's settings (rod, gain, loop), the defaults of :class:`Settings`.
 SETTINGS = Settings()
 
 
