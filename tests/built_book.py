@@ -112,8 +112,9 @@ function measurePage(doc) {
   };
   var short = function (t) { return (t || "").trim().split("\n")[0].slice(0, 100); };
   art.querySelectorAll("p").forEach(function (p) {
+    // a Markdown table that was not rendered: "| a | b |" rows, "|---|---|" rules
     var t = (p.textContent || "").trim();
-    if (t.charAt(0) === "|") out.pipes.push(t.slice(0, 100));
+    if (/^\|[\s:\u2014-]/.test(t) && t.split("|").length > 3) out.pipes.push(t.slice(0, 100));
   });
   out.math_errors = art.querySelectorAll("mjx-merror, [data-mjx-error]").length;
   art.querySelectorAll("div.output.traceback, div.output.error, pre").forEach(function (el) {

@@ -175,7 +175,8 @@ def simulate(
     >>> rest = asap.straight_rod(30, 1.0)
     >>> rig = asap.Rig.both_ends(30)
     >>> ctrl = asap.ShapeController(rest, [15], rig)
-    >>> rec = asap.simulate(ctrl, asap.ARAPRod(rest, rig), [[0.5, 0.05]], dt=0.1, steps=200)
+    >>> plant = asap.ARAPRod(rest, rig)
+    >>> rec = asap.simulate(ctrl, plant, [[0.5, 0.05]], dt=0.1, steps=200)
     >>> rec.converged
     True
     """
