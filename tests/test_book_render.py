@@ -248,14 +248,40 @@ def measured() -> dict[str, dict]:
     return measure_pages(_content_pages())
 
 
-@pytest.mark.parametrize("rel", _content_pages())
-def test_page_reads_well_in_a_browser(rel, measured):
+#: pages with lines too long that are edited elsewhere: expected to fail until they are fixed
+#: (strict: the day they pass, the test says so and the entry must go)
+KNOWN_WIDE = {
+    "notebooks/08_explore_sliders.html": "a code line of 111 and an output line of 121 "
+    "characters in chapter 8 (notebooks/08_explore_sliders.ipynb)",
+}
+
+
+def _measured(measured, rel) -> dict:
     m = measured.get(rel)
     assert m is not None and "error" not in m, f"{rel}: not measured: {m}"
+    return m
+
+
+@pytest.mark.parametrize("rel", _content_pages())
+def test_page_reads_well_in_a_browser(rel, measured):
+    m = _measured(measured, rel)
     assert not m["pipes"], f"{rel}: paragraphs start with a table pipe (a raw table): {m['pipes']}"
     assert m["math_errors"] == 0, f"{rel}: MathJax reported {m['math_errors']} error(s)"
     assert not m["tracebacks"], f"{rel}: a traceback is shown: {m['tracebacks']}"
     assert not m["stderr"], f"{rel}: stderr output is shown: {m['stderr']}"
+
+
+@pytest.mark.parametrize(
+    "rel",
+    [
+        pytest.param(rel, marks=pytest.mark.xfail(strict=True, reason=KNOWN_WIDE[rel]))
+        if rel in KNOWN_WIDE
+        else rel
+        for rel in _content_pages()
+    ],
+)
+def test_no_line_is_wider_than_the_column(rel, measured):
+    m = _measured(measured, rel)
     wide = [
         f"{w['kind']} {w['scroll']} px in {w['client']} px ({w['chars']} characters): {w['line']!r}"
         for w in m["wide"]
@@ -264,7 +290,8 @@ def test_page_reads_well_in_a_browser(rel, measured):
 
 
 def test_the_column_is_as_wide_as_the_figures_and_the_code_assume(measured):
-    columns = {rel: m["column"] for rel, m in measured.items()}
+    columns = {rel: m["column"] for rel, m in measured.items() if "column" in m}
+    assert len(columns) == len(measured), "some pages were not measured"
     narrow = {rel: c for rel, c in columns.items() if c < 96 * BOOK_WIDTH_IN}
     assert not narrow, (
         f"at {WINDOW[0]} px the content column is narrower than the {BOOK_WIDTH_IN} in "
@@ -323,3 +350,36 @@ def test_the_api_reference_documents_every_public_name():
 
 def _is_module(obj) -> bool:
     return type(obj).__name__ == "module"
+
+
+# --------------------------------------------------------------- the bibliography
+
+
+def test_bibliography_labels_are_the_citations_of_the_text():
+    """Each citation in the text reads like the label of the entry it links to."""
+    _require_build("book/bibliography.html")
+    bib = (HTML / "book" / "bibliography.html").read_text(encoding="utf-8")
+    labels = {
+        ident: re.sub(r"<[^>]+>", "", label)
+        for ident, label in re.findall(
+            r'<div class="citation" id="([^"]+)"[^>]*>\s*<span class="label">'
+            r'<span class="fn-bracket">\[</span>(.*?)<span class="fn-bracket">\]</span>',
+            bib,
+        )
+    }
+    assert labels, "no labelled entries in the bibliography"
+    assert set(labels.values()) >= {"Aghajanzadeh et al., 2022", "Sorkine and Alexa, 2007"}
+    cited = 0
+    for page in _all_pages():
+        text = page.read_text(encoding="utf-8", errors="replace")
+        for ident, link in re.findall(
+            r'<a class="reference internal" href="[^"]*bibliography\.html#([^"]+)"[^>]*>(.*?)</a>',
+            text,
+        ):
+            words = re.findall(r"[\w-]+", re.sub(r"<[^>]+>", "", link))
+            label = labels.get(ident, "")
+            assert words and all(w in label for w in words), (
+                f"{page.name}: the citation {' '.join(words)!r} links to the label {label!r}"
+            )
+            cited += 1
+    assert cited > 10
