@@ -15,12 +15,10 @@ citations, and whose entries are sorted by author, year and title:
 
 from __future__ import annotations
 
-import codecs
-import re
 from collections import Counter
 
-import latexcodec  # noqa: F401  (registers the "ulatex" codec)
 from pybtex.plugin import register_plugin
+from pybtex.richtext import Text
 from pybtex.style.formatting.unsrt import Style as UnsrtStyle
 from pybtex.style.labels import BaseLabelStyle
 from sphinx.application import Sphinx
@@ -28,7 +26,7 @@ from sphinx.application import Sphinx
 
 def _plain(latex: str) -> str:
     """``L{\\'o}pez-Nicol{\\'a}s`` -> ``López-Nicolás``."""
-    return re.sub(r"[{}]", "", codecs.decode(latex, "ulatex"))
+    return Text.from_latex(latex).render_as("text")
 
 
 def _surname(person) -> str:
