@@ -37,6 +37,7 @@ __all__ = [
     "write_results",
 ]
 
+#: Keys a results file must have (checked by :func:`write_results` and :func:`load_results`).
 RESULT_KEYS = (
     "settings", "success_tol", "budgets", "conditions", "plants", "controllers", "tuning_setup",
     "sweeps", "chosen", "results", "table",

@@ -54,7 +54,9 @@ __all__ = [
     "suites",
 ]
 
+#: The simulated rods of the benchmark: the ARAP rod, the elastic rod and MuJoCo's rod.
 PLANTS = ("arap", "elastic", "mujoco")
+#: The task families (see the module docstring).
 FAMILIES = ("line-ends", "line-pose", "walk-ends", "walk-pose", "hard")
 #: Success: the error norm ||e_s|| (true, over all servoed points) below this [m] ...
 SUCCESS_TOL = 1e-3
@@ -119,6 +121,7 @@ class Settings:
         return cls(**{**d, "loop": LoopSettings.from_dict(d["loop"])})
 
 
+#: The benchmark's settings (rod, gain, loop), the defaults of :class:`Settings`.
 SETTINGS = Settings()
 
 
