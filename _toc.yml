@@ -33,7 +33,7 @@ parts:
   - caption: Beyond the paper
     numbered: true
     chapters:
-      - file: notebooks/09_benchmark              # five Jacobians, two rods, 200 tasks
+      - file: notebooks/12_benchmark              # five Jacobians, two rods, 200 tasks
 
   - caption: Back matter
     numbered: false
