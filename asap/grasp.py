@@ -218,7 +218,7 @@ def choose_grasp(
     candidates: Sequence[Rig] | None = None,
     closed: bool = False,
     stride: int = 3,
-    keep: int = 8,
+    keep: int = 5,
 ) -> Rig:
     """Choose where to grip for a shape-servoing task, offline (the paper's future work).
 
@@ -256,12 +256,14 @@ def choose_grasp(
     Returns
     -------
     Rig
-        The best grasp (ties: the smaller ARAP residual).
+        The best grasp: of those whose ARAP model reaches the targets (within
+        :data:`REACH_TOL`), the one with the best worst rate; if none reaches them,
+        the one that comes closest.
 
     Raises
     ------
     ValueError
-        For bad input, or if no candidate can reach the targets.
+        For bad input, or if no candidate's model settles at all.
 
     Examples
     --------
@@ -312,10 +314,7 @@ def choose_grasp(
                 usable(r for r in _neighbours(g.rig, len(c), stride // 2, closed) if r not in seen)
             )
     scores = score_grasps(c, sv, targets, sorted(pool, key=repr), iterations=12, points=21)
-    best = scores[0]
-    if not np.isfinite(best.score):
-        raise ValueError(
-            "no candidate grasp's ARAP model reaches the targets within "
-            f"{1e3 * REACH_TOL:g} mm (closest: {1e3 * min(s.residual for s in scores):.1f} mm)"
-        )
+    best = scores[0]  # reachable ones by their worst rate, then the others by residual
+    if not np.isfinite(best.residual):
+        raise ValueError("no candidate grasp's ARAP model settles on the way to the targets")
     return best.rig

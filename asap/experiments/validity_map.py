@@ -65,10 +65,10 @@ WEIGHT = 0.5
 PLANTS = ("arap", "elastic", "elastic-gravity")
 MAX_STRAIN = 0.005
 """A target whose goal shape strains an edge by more than this is not a shape-servoing task (as in the benchmark)."""
-LOOP = LoopSettings(dt=0.1, steps=2000, tol=1e-3, max_speed=0.1, max_rate=0.5)
-"""The closed loops of the check: the benchmark's period, speed limits and success tolerance, a budget of
-2000 steps (200 s: long enough that a slow but stable loop arrives) and no strain limit (the question is
-the Jacobian's, not the robot's force limit)."""
+LOOP = LoopSettings(dt=0.1, steps=2000, tol=1e-3, max_speed=0.1, max_rate=0.5, max_strain=0.02)
+"""The closed loops of the check: the benchmark's period, speed limits, strain limit (a force-limited
+robot: the rod may not be stretched by more than 2 %) and success tolerance, with a budget of 2000
+steps (200 s: long enough that a slow but stable loop arrives)."""
 
 
 @dataclass(frozen=True)
@@ -303,6 +303,7 @@ def run_case(plant_kind: str, case: Case, loop: LoopSettings = LOOP, every: int 
     out.update(
         run_ok=True,
         converged=bool(rec.converged),
+        blocked=bool(rec.blocked),
         steps=rec.steps,
         final_error=float(rec.point_errors()[-1].max()),
         max_length=float(rec.length.max() / rod_length(rest, rig.closed)),
@@ -310,3 +311,77 @@ def run_case(plant_kind: str, case: Case, loop: LoopSettings = LOOP, every: int 
         own_worst=float(min(own)) if own else float("nan"),
     )
     return out
+
+
+#: The servoed nodes of each set-up's map of targets.
+MAP_SERVOED = {
+    "ends": (13, 26),
+    "clamp": (20,),
+    "interior": (3, 36),
+    "ring": (10, 30),
+    "ring-pose": (10, 30),
+}
+#: Grid points per map axis.
+MAP_POINTS = 13
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """One map: a plant, a set-up, servoed nodes and the grid of map points.
+
+    ``kind`` is ``"targets"`` (the set-up's two axes, fixed servoed nodes) or
+    ``"servoed"`` (a single servoed node moving along the rod against the set-up's
+    first axis, the second fixed at ``fixed``).
+    """
+
+    plant: str
+    setup: str
+    kind: str
+    servoed: tuple[int, ...]
+    us: tuple[float, ...]
+    vs: tuple[float, ...]
+    fixed: float = 0.0
+
+
+def map_specs(points: int = MAP_POINTS) -> list[MapSpec]:
+    """The chapter's maps: for every plant, each set-up over its targets, and the clamped rod over
+    (turn, servoed node)."""
+    out = []
+    for plant in PLANTS:
+        for name, st in SETUPS.items():
+            (a, b), (c, d) = st.ranges
+            out.append(
+                MapSpec(plant, name, "targets", MAP_SERVOED[name],
+                        tuple(np.linspace(a, b, points)), tuple(np.linspace(c, d, points)))
+            )  # fmt: skip
+        a, b = SETUPS["clamp"].ranges[0]
+        nodes = tuple(float(k) for k in np.linspace(4, N - 5, points).round())
+        out.append(
+            MapSpec(plant, "clamp", "servoed", (), tuple(np.linspace(a, b, points)), nodes, 0.1)
+        )
+    return out
+
+
+def map_jobs(spec: MapSpec) -> list[tuple]:
+    """The cells of a map as jobs for :func:`map_job` (row-major: u, then v)."""
+    jobs = []
+    for u in spec.us:
+        for v in spec.vs:
+            if spec.kind == "targets":
+                jobs.append((spec.plant, spec.setup, spec.servoed, float(u), float(v)))
+            else:
+                jobs.append((spec.plant, spec.setup, (int(v),), float(u), spec.fixed))
+    return jobs
+
+
+def map_job(job: tuple) -> dict:
+    """One map cell (:func:`map_cell`), without its targets and goal (kept small for storing)."""
+    plant, setup, servoed, u, v = job
+    cell = map_cell(plant, setup, servoed, u, v)
+    return {k: val for k, val in cell.items() if k not in ("targets", "goal", "reason")}
+
+
+def case_job(job: tuple) -> dict:
+    """One checked case (:func:`run_case`) for a runner: ``(plant, case)``."""
+    plant, case = job
+    return run_case(plant, case)

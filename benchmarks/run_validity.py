@@ -1,0 +1,74 @@
+"""Re-make the stored data of the chapter "Where the offline Jacobian works".
+
+    python benchmarks/run_validity.py              # maps and checked cases (minutes on 2 cores)
+    python benchmarks/run_validity.py --cases 24 --points 5 --out /tmp/v   # a quick small run
+
+Writes ``data/validity/maps.json`` (every map of :func:`asap.experiments.validity_map.map_specs`:
+for each cell the worst convergence rate along the path, the paper's indicators s and alpha, the
+model Jacobian's conditioning, the strain) and ``data/validity/cases.json`` (per plant, the
+sampled cases, each predicted from its path and checked in closed loop). Progress goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import asdict
+
+import numpy as np
+
+from asap.benchmark.runner import Runner
+from asap.experiments import validity_map as V
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: The seed of the stored cases. The criterion the chapter asserts (local stability at the target)
+#: was chosen on an earlier draw of 240 cases per plant with seed 31 (``--seed 31``).
+SEED = 53
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--cases", type=int, default=240, help="checked cases per plant (default 240)")
+    ap.add_argument("--points", type=int, default=V.MAP_POINTS, help="grid points per map axis")
+    ap.add_argument(
+        "--workers", type=int, default=None, help="worker processes (default: the CPUs)"
+    )
+    ap.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    ap.add_argument("--seed", type=int, default=SEED, help=f"seed of the cases (default {SEED})")
+    ap.add_argument("--out", default=os.path.join(ROOT, "data", "validity"))
+    args = ap.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.perf_counter()
+    specs = V.map_specs(args.points)
+    cases = V.sample_cases(args.cases, seed=args.seed)
+    with Runner(args.workers, args.scheduler) as runner:
+        jobs = [job for spec in specs for job in V.map_jobs(spec)]
+        cells = iter(runner.map(V.map_job, jobs, label="map cells"))
+        maps = []
+        for spec in specs:
+            maps.append({**asdict(spec), "cells": [next(cells) for _ in V.map_jobs(spec)]})
+        t_maps = time.perf_counter() - t0
+        checked = runner.map(V.case_job, [(p, c) for p in V.PLANTS for c in cases], label="cases")
+    meta = {
+        "seed": args.seed, "cases_per_plant": args.cases, "points": args.points, "loop": V.LOOP.to_dict(),
+        "machine": {"python": platform.python_version(), "numpy": np.__version__, "cpus": os.cpu_count()},
+        "maps_time_s": t_maps, "wall_time_s": time.perf_counter() - t0,
+    }  # fmt: skip
+    with open(os.path.join(args.out, "maps.json"), "w") as fh:
+        json.dump({"meta": meta, "maps": maps}, fh)
+    with open(os.path.join(args.out, "cases.json"), "w") as fh:
+        json.dump({"meta": meta, "cases": checked}, fh)
+    print(
+        f"wrote {args.out}: {len(maps)} maps, {len(checked)} cases in {meta['wall_time_s'] / 60:.1f} min"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
