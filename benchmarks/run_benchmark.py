@@ -1,21 +1,20 @@
 """Run the whole controller benchmark and write its results file.
 
-    python benchmarks/run_benchmark.py            # the full benchmark (minutes on 2 cores)
-    python benchmarks/run_benchmark.py --tasks 10 # a quick smaller run, written elsewhere
+    python benchmarks/run_benchmark.py                  # the full benchmark (see the README for its time)
+    python benchmarks/run_benchmark.py --tasks 10 --tuning-tasks 4   # a quick smaller run, elsewhere
     python benchmarks/run_benchmark.py --workers 1                  # in this process, no Dask
     python benchmarks/run_benchmark.py --scheduler tcp://HOST:8786  # on an existing Dask cluster
 
-Steps (:func:`asap.benchmark.run_suite`): (1) generate the task suites (fixed
-seed) and save them in ``data/benchmark/tasks_<plant>.json``; (2) sweep the
-diminishing-rigidity decay k and then the Broyden rate alpha on the first tasks
-of each plant (clean sensing) and keep the best value per plant; (3) run every
-task with every controller under every sensing condition; (4) write
-``data/benchmark/results.json`` (settings, tuning grids and sweeps, chosen
-parameters, every run's metrics and the headline table). Progress goes to stderr.
+Steps (:func:`asap.benchmark.run_suite`): (1) draw the tuning and the test suites of every plant
+(seeds fixed before tuning) and save them in ``data/benchmark/tasks_<plant>.json``; (2) tune every
+controller's parameters, the gain included, per plant on the tuning suite only; (3) run every test
+task with every controller under every sensing condition, with a budget of 1200 steps; (4) write
+``data/benchmark/results.json`` (settings, the tuning set-up, sweeps and chosen parameters, every
+test run's metrics and the headline). Progress goes to stderr.
 
-The runs go to a local Dask cluster of ``--workers`` processes (default: one
-per CPU), to an existing cluster with ``--scheduler``, or stay in this process
-with ``--workers 1`` (:mod:`asap.benchmark.runner`); the results are the same.
+The runs go to a local Dask cluster of ``--workers`` processes (default: one per CPU), to an
+existing cluster with ``--scheduler``, or stay in this process with ``--workers 1``
+(:mod:`asap.benchmark.runner`); the results are the same.
 """
 
 from __future__ import annotations
@@ -33,9 +32,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--tasks", type=int, default=100, help="tasks per plant (default 100)")
+    ap.add_argument("--tasks", type=int, default=200, help="test tasks per plant (default 200)")
     ap.add_argument(
-        "--sweep-tasks", type=int, default=20, help="tasks per plant used to pick k and alpha"
+        "--tuning-tasks", type=int, default=20, help="tuning tasks per plant (default 20)"
     )
     ap.add_argument(
         "--workers",
@@ -57,25 +56,24 @@ def main(argv=None) -> int:
         ap.error("--workers and --scheduler exclude each other: a cluster brings its own workers")
     if args.workers is not None and args.workers < 1:
         ap.error(f"--workers must be at least 1, got {args.workers}")
-    full = args.tasks >= 100
+    full = args.tasks >= 200
     out = args.out or os.path.join(ROOT, "data", "benchmark" if full else "benchmark-small")
     os.makedirs(out, exist_ok=True)
-    suites, payload = B.run_suite(
-        args.tasks, args.sweep_tasks, args.workers, scheduler=args.scheduler
+    tuning, test, payload = B.run_suite(
+        args.tasks, args.tuning_tasks, args.workers, scheduler=args.scheduler
     )
-    for plant, tasks in suites.items():
-        B.save_tasks(tasks, os.path.join(out, f"tasks_{plant}.json"))
+    for plant in test:
+        B.save_tasks(tuning[plant] + test[plant], os.path.join(out, f"tasks_{plant}.json"))
     path = os.path.join(out, "results.json")
     B.write_results(payload, path)
     print(
         f"wrote {path} ({len(payload['results'])} runs, {payload['wall_time_s'] / 60:.1f} min)",
         file=sys.stderr,
     )
-    print(f"{'plant':8} {'controller':9} {'condition':9} {'success':>8} {'median steps':>13}")
     for row in payload["table"]:
         print(
-            f"{row['plant']:8} {row['controller']:9} {row['condition']:9} "
-            f"{row['success_rate']:8.0%} {row['median_steps']:13.0f}"
+            f"{row['plant']:8} {row['controller']:14} {row['condition']:6} "
+            + " ".join(f"{row[f'success_{b}']:5.0%}" for b in B.BUDGETS)
         )
     return 0
 

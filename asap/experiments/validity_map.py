@@ -207,7 +207,8 @@ def map_cell(
         rep = path_report(plant, ctrl, start, goal_state(setup, u, v), points=points)
     except (PlantError, ValueError) as exc:
         return dict(valid=False, reason=str(exc)[:200])
-    alpha = np.nanmax([np.nanmax(gradient_angles(q, rest, rig.closed)) for q in rep.shapes[1:]])
+    angles = np.concatenate([gradient_angles(q, rest, rig.closed) for q in rep.shapes[1:]])
+    alpha = float(angles[np.isfinite(angles)].max()) if np.isfinite(angles).any() else float("nan")
     strain = _strain(rep.shapes[-1], rest, rig.closed)
     valid = bool(rep.converged.all() and strain <= MAX_STRAIN)
     return dict(
