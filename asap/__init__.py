@@ -5,7 +5,9 @@ linear objects" (Aghajanzadeh et al., IROS 2022): the constant ASAP matrix A
 (eqs. (1)-(3), :class:`ASAPModel`), the servo Jacobian (eq. (9),
 :func:`servo_jacobian`), the gripper Jacobian (eq. (12)) and the control laws
 (11) and (13) (:class:`ShapeController`), with simulated rods to run them on
-(:class:`ARAPRod`, :class:`ElasticRod`) and the closed loop (:func:`simulate`).
+(:class:`ARAPRod`, :class:`ElasticRod`) and the closed loop (:func:`simulate`);
+beyond the paper, where the constant Jacobian converges (:func:`convergence_rates`,
+:func:`path_report`) and where to grip (:func:`choose_grasp`).
 
 A ten-line use::
 
@@ -36,6 +38,7 @@ from .control import (
 from .features import Feature, Points, Pose, Positions
 from .geometry import (
     arc_rod,
+    edge_strain,
     gripped_nodes_from_pose,
     gripper_pose,
     imperfect_rest,
@@ -47,6 +50,7 @@ from .geometry import (
     triads,
     wrap_angle,
 )
+from .grasp import choose_grasp
 from .jacobian import (
     gripper_jacobian,
     gripper_poses_jacobian,
@@ -71,6 +75,7 @@ from .model import (
 )
 from .plants import ARAPRod, ASAPRod, ElasticRod, Plant, PlantError, fd_equilibrium_jacobian
 from .rig import Rig
+from .validity import convergence_rates, path_report
 
 __all__ = [
     "CONTROLLERS",
@@ -107,7 +112,10 @@ __all__ = [
     "asap_gradient",
     "asap_matrix",
     "check_pinned",
+    "choose_grasp",
     "concat_records",
+    "convergence_rates",
+    "edge_strain",
     "fd_equilibrium_jacobian",
     "gripped_nodes_from_pose",
     "gripper_jacobian",
@@ -117,6 +125,7 @@ __all__ = [
     "make_controller",
     "null_space_basis",
     "partition",
+    "path_report",
     "point_pose",
     "point_pose_jacobian",
     "points_at",

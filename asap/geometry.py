@@ -18,6 +18,7 @@ from ._checks import as_finite_number, as_points, as_positive
 __all__ = [
     "S",
     "arc_rod",
+    "edge_strain",
     "gripped_nodes_from_pose",
     "gripper_pose",
     "imperfect_rest",
@@ -195,6 +196,44 @@ def rod_length(q: ArrayLike, closed: bool = False) -> float:
     x = as_points(q, "shape q", min_nodes=2)
     seg = np.diff(x, axis=0, append=x[:1]) if closed else np.diff(x, axis=0)
     return float(np.sum(np.hypot(seg[:, 0], seg[:, 1])))
+
+
+def edge_strain(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> float:
+    """The largest relative change of an edge's length between ``rest`` and ``q``.
+
+    ``max_k | |q_{k+1} - q_k| / |c_{k+1} - c_k| - 1 |`` over the edges (the closing
+    edge included for a ring): how far a shape is from the inextensible rod that
+    the paper's ASAP and ARAP energies (eqs. (1) and (15)) both keep it near.
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 2)`` shape.
+    rest : array_like
+        ``(n, 2)`` rest shape (no zero-length edge).
+    closed : bool, optional
+        Whether the rod is a closed ring.
+
+    Returns
+    -------
+    float
+        The strain (0.01 is 1 %).
+
+    Raises
+    ------
+    ValueError
+        If the shapes differ in size or the rest shape has a zero-length edge.
+    """
+    c = as_points(rest, "rest", min_nodes=2)
+    x = as_points(q, "shape q", n=len(c))
+    if closed:
+        e, e0 = np.diff(x, axis=0, append=x[:1]), np.diff(c, axis=0, append=c[:1])
+    else:
+        e, e0 = np.diff(x, axis=0), np.diff(c, axis=0)
+    lengths0 = np.hypot(*e0.T)
+    if not np.all(lengths0 > 0):
+        raise ValueError("rest has a zero-length edge: strain is undefined")
+    return float(np.abs(np.hypot(*e.T) / lengths0 - 1.0).max())
 
 
 def gripper_pose(g1: ArrayLike, g2: ArrayLike) -> NDArray[np.float64]:

@@ -16,8 +16,10 @@ every candidate grasp with two offline models of the rod and returns the best:
    the offline law along the straight gripper path from rest to that state
    (:func:`asap.validity.path_report`).
 
-The score is that worst rate; a grasp whose ARAP model cannot reach the targets
-scores minus infinity. Nothing is run on the plant.
+The score is that worst rate; a grasp whose ARAP model cannot reach the targets,
+or reaches them only by straining an edge by more than ``max_strain`` (an ARAP
+rod stretches to any target; a real one does not), scores minus infinity.
+Nothing is run on the plant.
 """
 
 from __future__ import annotations
@@ -29,19 +31,23 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_count, as_nodes, as_points, as_rest
+from ._checks import as_count, as_nodes, as_points, as_positive, as_rest
 from .control import ShapeController
+from .geometry import edge_strain
 from .jacobian import servo_jacobian
 from .model import ASAPModel
 from .plants import ARAPRod, PlantError
 from .rig import Rig
 from .validity import path_report, plant_jacobian
 
-__all__ = ["GraspScore", "choose_grasp", "score_grasps"]
+__all__ = ["MAX_STRAIN", "REACH_TOL", "GraspScore", "choose_grasp", "score_grasps"]
 
 #: Targets farther than this [m] from what a grasp's ARAP model reaches make it unusable (a tenth of
 #: the success tolerance: a grasp that only nearly reaches them leaves the loop stalled at millimetres).
 REACH_TOL = 1e-4
+#: A grasp whose ARAP model reaches the targets only by straining an edge by more than this is unusable
+#: by default (the loops of this package limit the rod's strain to 2 %).
+MAX_STRAIN = 0.02
 
 
 @dataclass(frozen=True)
@@ -50,13 +56,16 @@ class GraspScore:
 
     ``score`` is the worst convergence rate along the path (minus infinity if
     unreachable), ``residual`` the distance [m] the ARAP model leaves between the
-    servoed nodes and their targets, ``asap_residual`` the ASAP model's.
+    servoed nodes and their targets, ``asap_residual`` the ASAP model's, ``strain``
+    the largest edge strain of the ARAP model's shape at the targets
+    (:func:`asap.geometry.edge_strain`; infinity if it was not reached).
     """
 
     rig: Rig
     score: float
     residual: float
     asap_residual: float
+    strain: float = float("inf")
 
 
 def _candidates(
@@ -130,8 +139,9 @@ def _arap_reach(
 
 
 def _score(
-    c, rig: Rig, sv: list[int], tg, model: ASAPModel, iterations: int, points: int
-) -> GraspScore:
+    c, rig: Rig, sv: list[int], tg, model: ASAPModel, iterations: int, points: int,
+    max_strain: float,
+) -> GraspScore:  # fmt: skip
     state, asap_res = _asap_reach(model, rig, sv, tg, c)
     try:
         plant = ARAPRod(c, rig)
@@ -141,7 +151,9 @@ def _score(
             return GraspScore(rig, -np.inf, res, asap_res)
         plant.reset()
         rep = path_report(plant, ctrl, rig.state(c), goal, points=points)
-        return GraspScore(rig, rep.worst if rep.converged.all() else -np.inf, res, asap_res)
+        strain = edge_strain(rep.shapes[-1], c, rig.closed)
+        usable = bool(rep.converged.all()) and strain <= max_strain
+        return GraspScore(rig, rep.worst if usable else -np.inf, res, asap_res, strain)
     except (PlantError, ValueError, np.linalg.LinAlgError):
         return GraspScore(rig, -np.inf, np.inf, asap_res)
 
@@ -154,6 +166,7 @@ def score_grasps(
     *,
     iterations: int = 12,
     points: int = 21,
+    max_strain: float = MAX_STRAIN,
 ) -> list[GraspScore]:
     """Score candidate grasps for a task, offline (see the module docstring).
 
@@ -171,6 +184,8 @@ def score_grasps(
         Gauss–Newton iterations on the ARAP model to reach the targets.
     points : int, optional
         Points of the path report.
+    max_strain : float, optional
+        Largest edge strain at the targets of a usable grasp (:data:`MAX_STRAIN`).
 
     Returns
     -------
@@ -181,12 +196,14 @@ def score_grasps(
     sv = as_nodes(servoed, "servoed", len(c))
     tg = as_points(targets, "targets", n=len(sv))
     iterations = as_count(iterations, "iterations", minimum=1)
+    points = as_count(points, "points", minimum=2)
+    max_strain = as_positive(max_strain, "max_strain")
     models: dict[bool, ASAPModel] = {}
     out = []
     for rig in candidates:
         cc = rig.check(c, servoed=sv)
         model = models.setdefault(rig.closed, ASAPModel(cc, rig.closed))
-        out.append(_score(cc, rig, sv, tg, model, iterations, points))
+        out.append(_score(cc, rig, sv, tg, model, iterations, points, max_strain))
     out.sort(key=lambda g: (-g.score, g.residual))
     return out
 
@@ -219,6 +236,7 @@ def choose_grasp(
     closed: bool = False,
     stride: int = 3,
     keep: int = 5,
+    max_strain: float = MAX_STRAIN,
 ) -> Rig:
     """Choose where to grip for a shape-servoing task, offline (the paper's future work).
 
@@ -252,13 +270,15 @@ def choose_grasp(
     keep : int, optional
         How many of the best coarse candidates are refined: with their neighbours
         (each node moved by up to ``stride // 2``) scored in full.
+    max_strain : float, optional
+        Largest edge strain at the targets of a usable grasp (:data:`MAX_STRAIN`).
 
     Returns
     -------
     Rig
         The best grasp: of those whose ARAP model reaches the targets (within
-        :data:`REACH_TOL`), the one with the best worst rate; if none reaches them,
-        the one that comes closest.
+        :data:`REACH_TOL`, straining no edge by more than ``max_strain``), the one
+        with the best worst rate; if none does, the one that comes closest.
 
     Raises
     ------
@@ -304,7 +324,7 @@ def choose_grasp(
     if not cands:
         raise ValueError("no candidate grasp pins the rod without holding a servoed node")
     # coarse: every candidate, a short Gauss-Newton and a short path
-    coarse = score_grasps(c, sv, targets, cands, iterations=5, points=6)
+    coarse = score_grasps(c, sv, targets, cands, iterations=5, points=6, max_strain=max_strain)
     # refine: the best few and their neighbours (nodes moved by up to `stride // 2`), in full
     seen = {g.rig for g in coarse}
     pool = {g.rig for g in coarse[:keep]}
@@ -313,7 +333,9 @@ def choose_grasp(
             pool.update(
                 usable(r for r in _neighbours(g.rig, len(c), stride // 2, closed) if r not in seen)
             )
-    scores = score_grasps(c, sv, targets, sorted(pool, key=repr), iterations=12, points=21)
+    scores = score_grasps(
+        c, sv, targets, sorted(pool, key=repr), iterations=12, points=21, max_strain=max_strain
+    )
     best = scores[0]  # reachable ones by their worst rate, then the others by residual
     if not np.isfinite(best.residual):
         raise ValueError("no candidate grasp's ARAP model settles on the way to the targets")

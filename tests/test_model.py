@@ -328,3 +328,28 @@ def test_arap_hessian_at_rest_penalises_scaling_only(r: Rest):
     assert N[:, 2] @ (H @ N[:, 2]) == pytest.approx(cb2, rel=1e-9)
     # positive semidefinite at rest (a minimum of the ARAP energy)
     assert np.linalg.eigvalsh(H.toarray()).min() >= -1e-10 * scale
+
+
+def test_edge_strain_by_hand():
+    rest = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    q = np.array([[0.0, 0.0], [1.1, 0.0], [1.1, 1.0]])  # edges 1.1 and 1.0 (rest 1 and 2)
+    assert asap.edge_strain(q, rest) == pytest.approx(0.5)
+    assert asap.edge_strain(rest, rest) == 0.0
+    # the closing edge of a ring: rest sqrt(5), now sqrt(1.21 + 1), a smaller strain
+    assert asap.edge_strain(q, rest, closed=True) == pytest.approx(0.5)
+    # only the closing edge is strained: a right angle folded from a straight line
+    line = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    fold = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    assert asap.edge_strain(fold, line) == pytest.approx(0.0, abs=1e-15)
+    assert asap.edge_strain(fold, line, closed=True) == pytest.approx(1 - np.sqrt(2) / 2)
+    # a similarity that scales by 1.02 strains every edge by 2 %
+    c = asap.straight_rod(10, 1.0)
+    assert asap.edge_strain(1.02 * c @ [[0.6, 0.8], [-0.8, 0.6]], c) == pytest.approx(0.02)
+
+
+def test_edge_strain_rejects_bad_shapes():
+    c = asap.straight_rod(5, 1.0)
+    with pytest.raises(ValueError, match="shape q"):
+        asap.edge_strain(c[:4], c)
+    with pytest.raises(ValueError, match="zero-length"):
+        asap.edge_strain(c, np.zeros((5, 2)))

@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 from numpy.typing import NDArray
 
-from ..geometry import arc_rod, imperfect_rest
+from ..geometry import arc_rod, edge_strain, imperfect_rest
 from ..loop import LoopSettings
 from ..plants import ARAPRod, ElasticRod, PlantError
 from ..rig import Rig
@@ -358,8 +358,7 @@ def generate_tasks(
             continue
         if not getattr(p, "converged", True) or not np.all(np.isfinite(q)):
             continue
-        edges = np.hypot(*np.diff(q, axis=0).T) / np.hypot(*np.diff(rest, axis=0).T)
-        if np.abs(edges - 1.0).max() > MAX_TASK_STRAIN:
+        if edge_strain(q, rest) > MAX_TASK_STRAIN:
             continue  # the goal would stretch or squash the rod: not a shape-servoing task
         task.waypoints = [np.asarray(w).tolist() for w in waypoints]
         task.targets = q[servoed].tolist()

@@ -22,12 +22,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..control import ShapeController
-from ..geometry import imperfect_rest, straight_rod
+from ..geometry import edge_strain, imperfect_rest, straight_rod
 from ..grasp import choose_grasp
 from ..loop import LoopSettings, simulate
 from ..plants import PlantError
 from ..rig import Rig
-from .validity_map import LENGTH, LOOP, MAX_STRAIN, N, _strain, make_plant
+from .validity_map import LENGTH, LOOP, MAX_STRAIN, N, make_plant
 
 __all__ = [
     "DEVELOPMENT_SEED",
@@ -53,7 +53,12 @@ def rest_shape():
 
 @dataclass(frozen=True)
 class GraspTask:
-    """One task of the suite: the generating grasp, the servoed nodes, targets, and a random grasp."""
+    """One task of the suite: the generating grasp, the servoed nodes, targets, and a random grasp.
+
+    ``goal`` is the generating grippers' final positions: the plant driven from
+    rest along the straight path to it (40 equal steps) puts the servoed nodes on
+    ``targets``.
+    """
 
     id: int
     plant: str
@@ -61,6 +66,7 @@ class GraspTask:
     servoed: tuple[int, ...]
     targets: tuple[tuple[float, float], ...]
     random: tuple[int, int]
+    goal: tuple[tuple[float, float], ...] = ()
 
 
 def generate(count: int, plant_kind: str, seed: int) -> list[GraspTask]:
@@ -94,10 +100,11 @@ def generate(count: int, plant_kind: str, seed: int) -> list[GraspTask]:
                 q = plant.equilibrium(rig.positions((1 - t) * start + t * goal, rest))
         except PlantError:
             continue
-        if not getattr(plant, "converged", True) or _strain(q, rest, False) > MAX_STRAIN:
+        if not getattr(plant, "converged", True) or edge_strain(q, rest) > MAX_STRAIN:
             continue
         tg = tuple(tuple(float(x) for x in p) for p in q[sv])
-        out.append(GraspTask(len(out), plant_kind, (i, j), tuple(sv), tg, (a, b)))
+        gl = tuple(tuple(float(x) for x in p) for p in goal)
+        out.append(GraspTask(len(out), plant_kind, (i, j), tuple(sv), tg, (a, b), gl))
     return out
 
 

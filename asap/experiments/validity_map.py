@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control import ShapeController
-from ..geometry import imperfect_rest, rod_length, straight_rod
+from ..geometry import edge_strain, imperfect_rest, rod_length, straight_rod
 from ..loop import LoopSettings, simulate
 from ..plants import ARAPRod, ElasticRod, PlantError
 from ..rig import Rig
@@ -169,14 +169,6 @@ def goal_state(setup: Setup | str, u: float, v: float) -> NDArray[np.float64]:
     return goal
 
 
-def _strain(q: NDArray[np.float64], rest: NDArray[np.float64], closed: bool) -> float:
-    if closed:
-        e, e0 = np.diff(q, axis=0, append=q[:1]), np.diff(rest, axis=0, append=rest[:1])
-    else:
-        e, e0 = np.diff(q, axis=0), np.diff(rest, axis=0)
-    return float(np.abs(np.hypot(*e.T) / np.hypot(*e0.T) - 1.0).max())
-
-
 def map_cell(
     plant_kind: str,
     setup: Setup | str,
@@ -209,7 +201,7 @@ def map_cell(
         return dict(valid=False, reason=str(exc)[:200])
     angles = np.concatenate([gradient_angles(q, rest, rig.closed) for q in rep.shapes[1:]])
     alpha = float(angles[np.isfinite(angles)].max()) if np.isfinite(angles).any() else float("nan")
-    strain = _strain(rep.shapes[-1], rest, rig.closed)
+    strain = edge_strain(rep.shapes[-1], rest, rig.closed)
     valid = bool(rep.converged.all() and strain <= MAX_STRAIN)
     return dict(
         valid=valid,
