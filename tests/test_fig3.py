@@ -1,4 +1,5 @@
-"""The Fig. 3 scenario (Sect. V-A): reachable targets, convergence below 1 mm, s in [0.995, 1]."""
+"""The Fig. 3 scenario (Sect. V-A): reachable targets, convergence below 1 mm, s in [0.995, 1],
+and the mirror branch reached from the mirror-image imperfection."""
 
 from __future__ import annotations
 
@@ -25,6 +26,35 @@ def test_scenario_is_the_papers():
         assert len(stage.servoed) == 2 and not set(stage.servoed) & set(fig3.GRIPPED)
     # each stage has its own servoed nodes
     assert set(fig3.STAGES[0].servoed) != set(fig3.STAGES[1].servoed)
+
+
+def test_the_rest_is_a_micrometre_off_straight_and_side_mirrors_it():
+    straight = asap.straight_rod(60, 1.0)
+    rest = fig3.rest_shape()
+    np.testing.assert_array_equal(rest[:, 0], straight[:, 0])  # moved sideways only
+    np.testing.assert_array_equal(rest[[0, -1]], straight[[0, -1]])  # the ends stay
+    y = rest[1:-1, 1]
+    assert 0.5e-6 < y.std() < 2e-6 and np.abs(y).max() < 1e-5  # a micrometre
+    assert (y > 0).any() and (y < 0).any()  # no symmetry to pick a side by
+    np.testing.assert_array_equal(fig3.rest_shape(), rest)  # seeded
+    np.testing.assert_array_equal(fig3.rest_shape(side=-1), rest * [1.0, -1.0])
+    with pytest.raises(ValueError, match="side"):
+        fig3.rest_shape(side=0)
+
+
+def test_mirror_grippers_reflects_across_the_line_through_the_targets():
+    # a horizontal target line y = 0.3: the reflection is (x, 0.6 - y)
+    flat = fig3.Fig3Stage((19, 40), ((0.6, 0.3), (0.2, 0.3)), ((0.1, 0.0), (0.9, 0.5)))
+    np.testing.assert_allclose(fig3.mirror_grippers(flat), [[0.1, 0.6], [0.9, 0.1]])
+    for stage in fig3.STAGES:
+        m = fig3.mirror_grippers(stage)
+        back = fig3.Fig3Stage(stage.servoed, stage.targets, tuple(map(tuple, m)))
+        np.testing.assert_allclose(fig3.mirror_grippers(back), stage.grippers, atol=1e-15)
+        for t in stage.target_array:  # distances to both targets are kept
+            np.testing.assert_allclose(
+                np.linalg.norm(m - t, axis=1),
+                np.linalg.norm(np.array(stage.grippers) - t, axis=1),
+            )
 
 
 def test_targets_are_reachable_by_construction():
@@ -57,6 +87,24 @@ def test_stages_converge_below_1mm(records):
     np.testing.assert_allclose(records[1].shapes[0], records[0].shapes[-1], atol=1e-9)
 
 
+def test_the_opposite_imperfection_reaches_the_mirror_branch(records):
+    # the same stages and targets on the mirror-image rest: the rod buckles the other way
+    mirrored = fig3.run_fig3(side=-1)
+    for stage, rec, ref in zip(fig3.STAGES, mirrored, records):
+        assert rec.converged and rec.residual <= 1e-4
+        q = rec.shapes[-1]
+        grippers = q[list(fig3.GRIPPED)]
+        assert np.abs(grippers - fig3.mirror_grippers(stage)).max() < 5e-3
+        assert np.abs(grippers - np.array(stage.grippers)).max() > 0.2  # another shape
+        # the whole final shape is the reflection of the other branch's across the
+        # line through the targets (to the loop's tolerance)
+        a, b = stage.target_array
+        u = (b - a) / np.linalg.norm(b - a)
+        d = ref.shapes[-1] - a
+        reflected = a + 2.0 * (d @ u)[:, None] * u - d
+        assert np.abs(q - reflected).max() < 5e-3
+
+
 def test_s_stays_between_0995_and_1(records):
     rest = fig3.rest_shape()
     for rec in records:
@@ -78,6 +126,8 @@ def test_aggressive_loop_bends_harder():
     assert rec.converged and rec.residual < 1e-3
     q = rec.shapes[-1]
     assert q[0, 0] > q[-1, 0]  # the grippers have crossed over
+    # on the branch its targets were made on: near the gripper positions that made them
+    assert np.abs(q[list(fig3.GRIPPED)] - np.array(fig3.AGGRESSIVE.grippers)).max() < 5e-3
     assert rec.s_min.min() < 0.999  # it bends harder than the paper's stages ...
     assert rec.s_max.max() > 1.0  # ... and is stretched (s > 1) near the grippers
 

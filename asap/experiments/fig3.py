@@ -16,9 +16,17 @@ stage 1 tilts it into an asymmetric arch, stage 2 folds it into a deep arch
 tilted the other way. Node indices are 0-based (the paper's node k is our
 k - 1).
 
+The rod rests a micrometre off straight (:func:`rest_shape`, the imperfection
+the benchmark uses), and the controller is built from the same rest shape. A
+rod held by position grippers has several equilibria for the same gripper
+positions: pushed end to end, a straight rod buckles to one side or the
+other, and the imperfection picks the side. With the mirror-image
+imperfection (``side=-1``) the stages end on the mirror branch, with the
+grippers at :func:`mirror_grippers`.
+
 :func:`run_fig3` runs the closed loop of the paper: the ASAP controller
 (:class:`asap.ShapeController`, J_sg of eq. (9) computed once from the
-straight rest shape) drives a plant it knows nothing about
+rest shape) drives a plant it knows nothing about
 (:class:`asap.ARAPRod`); it only senses the servoed nodes.
 """
 
@@ -30,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control import ShapeController
-from ..geometry import straight_rod
+from ..geometry import imperfect_rest, straight_rod
 from ..loop import LoopSettings, Record, simulate
 from ..plants import ARAPRod, fd_equilibrium_jacobian
 from ..rig import Rig
@@ -44,6 +52,7 @@ __all__ = [
     "STAGES",
     "Fig3Stage",
     "N",
+    "mirror_grippers",
     "plant_servo_jacobian",
     "reference_targets",
     "rest_shape",
@@ -98,17 +107,65 @@ STAGES: tuple[Fig3Stage, ...] = (
 """The two stages of Fig. 3 (Sect. V-A). Our choice: the paper does not give them."""
 
 AGGRESSIVE = Fig3Stage(
-    servoed=(19, 40), targets=((0.640, 0.309), (0.360, 0.309)), grippers=((0.60, 0.0), (0.40, 0.0))
+    servoed=(19, 40),
+    targets=((0.640, -0.309), (0.360, -0.309)),
+    grippers=((0.60, 0.0), (0.40, 0.0)),
 )
-"""A stage beyond the paper's: the grippers cross over and the rod curls into a loop (tight bending)."""
+"""A stage beyond the paper's: the grippers cross over and the rod curls into a loop (tight bending).
+
+Its targets were made like those of :data:`STAGES`, on the rod of :func:`rest_shape`, which
+curls below the grippers."""
 
 
-def rest_shape(n: int = N, length: float = LENGTH) -> NDArray[np.float64]:
-    """The straight rest shape of Sect. V-A: ``n`` nodes on the x axis from (0, 0) to (length, 0)."""
-    return straight_rod(n, length)
+def rest_shape(n: int = N, length: float = LENGTH, side: int = 1) -> NDArray[np.float64]:
+    """The rest shape of Sect. V-A: ``n`` nodes from (0, 0) to (length, 0), a micrometre off straight.
+
+    The straight rod along the x axis with the benchmark's imperfection
+    (:func:`asap.imperfect_rest` with its defaults: every interior node moved
+    sideways by a seeded Gaussian micrometre, seed 0). A perfectly straight rod
+    pushed end to end sits on a pitchfork, and which way it buckles would be
+    decided by the solver's round-off; the imperfection decides it instead.
+    ``side=-1`` gives the mirror image (y to -y), the opposite imperfection.
+    The controller and the plant are both built from this shape.
+
+    Parameters
+    ----------
+    n : int, optional
+        Number of nodes.
+    length : float, optional
+        Length of the straight rod [m] (the imperfection lengthens it by a few parts in
+        10^9 at n = 60).
+    side : {1, -1}, optional
+        The imperfection as seeded, or its mirror image.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 2)`` rest shape.
+    """
+    if side not in (1, -1):
+        raise ValueError(f"side must be 1 or -1, got {side!r}")
+    return imperfect_rest(straight_rod(n, length)) * np.array([1.0, float(side)])
 
 
-def reference_targets(stages=STAGES, n: int = N, moves: int = 60) -> list[NDArray[np.float64]]:
+def mirror_grippers(stage: Fig3Stage) -> NDArray[np.float64]:
+    """The stage's gripper positions reflected across the line through its two targets.
+
+    The ARAP energy does not change under a reflection and the rest shape is
+    straight (up to the micrometre of :func:`rest_shape`), so reflecting a
+    configuration across the line through the two targets gives another
+    equilibrium with the servoed nodes on the same targets: the mirror branch
+    of a stage (Sect. V-A, Fig. 3). Returns ``(2, 2)``: left, right gripper.
+    """
+    a, b = stage.target_array[:2]
+    u = (b - a) / np.linalg.norm(b - a)
+    d = np.asarray(stage.grippers, dtype=float) - a
+    return a + 2.0 * (d @ u)[:, None] * u - d
+
+
+def reference_targets(
+    stages=STAGES, n: int = N, moves: int = 60, side: int = 1
+) -> list[NDArray[np.float64]]:
     """Where the servoed nodes of each stage are when the grippers are at the stage's ``grippers``.
 
     This is how the targets of :data:`STAGES` were generated (Sect. V-A
@@ -117,10 +174,10 @@ def reference_targets(stages=STAGES, n: int = N, moves: int = 60) -> list[NDArra
     ``moves`` equal steps, from where they are to the stage's ``grippers``;
     the servoed nodes' positions at the end are returned (unrounded). The
     shapes passed through are quasi-static ARAP equilibria, so the returned
-    positions are reachable by the rod. Returns one ``(n_s, 2)`` array per
-    stage.
+    positions are reachable by the rod. ``side`` chooses the imperfection of
+    :func:`rest_shape`. Returns one ``(n_s, 2)`` array per stage.
     """
-    rest = rest_shape(n)
+    rest = rest_shape(n, side=side)
     rig = Rig.both_ends(n)
     plant = ARAPRod(rest, rig)
     out = []
@@ -139,12 +196,13 @@ def run_fig3(
     gain: float = 1.0,
     stages=STAGES,
     n: int = N,
+    side: int = 1,
 ) -> list[Record]:
     """Run the stages of Fig. 3 (Sect. V-A) in sequence; one :class:`asap.Record` per stage.
 
-    A single :class:`asap.ARAPRod` (``n`` nodes, 1 m, straight at rest, gripped
-    at its end nodes) is the simulated rod. Each stage builds a
-    :class:`asap.ShapeController` (law (11), gain ``gain``, J_sg of eq. (9) from
+    A single :class:`asap.ARAPRod` (``n`` nodes, 1 m, straight at rest up to
+    the micrometre of :func:`rest_shape`, gripped at its end nodes) is the
+    simulated rod. Each stage builds a :class:`asap.ShapeController` (law (11), gain ``gain``, J_sg of eq. (9) from
     the rest shape) for its servoed nodes and runs :func:`asap.simulate` with
     ``settings`` (default :data:`LOOP`). Stage 2 starts from the shape where
     stage 1 ended (the same plant object, so its solver warm-starts there).
@@ -159,12 +217,14 @@ def run_fig3(
         The stages to run.
     n : int, optional
         Number of nodes.
+    side : {1, -1}, optional
+        The imperfection of :func:`rest_shape` (the controller's rest shape too).
 
     Returns
     -------
     list of Record
     """
-    rest = rest_shape(n)
+    rest = rest_shape(n, side=side)
     rig = Rig.both_ends(n)
     plant = ARAPRod(rest, rig)
     records = []
