@@ -35,6 +35,7 @@ from .plants import ARAPRod
 from .rig import Rig
 
 __all__ = [
+    "FIGSIZE",
     "GRASPS",
     "LENGTH",
     "LOOP",
@@ -60,6 +61,12 @@ LOOP = LoopSettings(dt=0.2, steps=100, tol=1e-3, max_speed=0.5, max_rate=1.0, ma
 NODES = (19, 40)
 #: ... and their targets [m]
 TARGETS = ((0.22, 0.195), (0.542, 0.287))
+
+#: size of the figure of :func:`draw` [in]: saved at 100 dpi and uncropped (:func:`png`), it is
+#: 680 pixels wide, the width of the book's column (:data:`asap.plots.FIGURE_WIDTH_IN`)
+FIGSIZE = (plots.FIGURE_WIDTH_IN, 3.0)
+#: font sizes of that figure [pt]: at least :data:`asap.plots.MIN_FONT_PT` as the book shows it
+_TEXT = dict(title=9.5, label=10.0, ticks=9.5)
 
 #: the grasps a reader can choose, and how the controls name them
 GRASPS = {
@@ -163,16 +170,18 @@ def outcome(record: Record) -> str:
     return f"not converged in {settings.steps * settings.dt:.0f} s"
 
 
-def draw(record: Record, controller: ShapeController) -> Figure:
+def draw(record: Record, controller: ShapeController, fig: Figure | None = None) -> Figure:
     """The figure of one run: the final shape with its targets, and each servoed node's error.
 
     On the left the rod at the start (grey) and at the end, with its grippers,
     servoed nodes and targets, and a dotted red line from each servoed node to
     its target (what is left of the error); on the right ``error_l`` of
     eq. (17) of each servoed node over time, on a logarithmic axis, with the
-    tolerance. The figure is made without pyplot, so it is never shown twice
-    and needs no closing; display it, or turn it into PNG bytes with
-    :func:`png`.
+    tolerance. By default the figure is made without pyplot, so it is never
+    shown twice and needs no closing; display it, or turn it into PNG bytes
+    with :func:`png`. Its layout is fixed (no second draw) and fills the
+    figure, so that saved uncropped at 100 dpi it is as wide as the book's
+    column and its text is as large as the book's figures' (9.5 pt and more).
 
     Parameters
     ----------
@@ -180,45 +189,56 @@ def draw(record: Record, controller: ShapeController) -> Figure:
         The run (from :func:`run`).
     controller : ShapeController
         The controller that drove it (its law and gain go into the title).
+    fig : matplotlib.figure.Figure, optional
+        An empty figure to draw into (e.g. one of ``pyplot``, to show it inline);
+        default: a new one of :data:`FIGSIZE`.
 
     Returns
     -------
     matplotlib.figure.Figure
-        8.5 x 3.3 inches, two axes.
+        :data:`FIGSIZE` inches (or the size of ``fig``), two axes.
 
     Raises
     ------
     ValueError
-        If ``record`` is not a :class:`asap.Record` or ``controller`` not a
-        :class:`asap.ShapeController`.
+        If ``record`` is not a :class:`asap.Record`, ``controller`` not a
+        :class:`asap.ShapeController`, or ``fig`` not an empty matplotlib figure.
     """
     if not isinstance(controller, ShapeController):
         raise ValueError(
             f"controller must be an asap.ShapeController, got {type(controller).__name__}"
         )
     title = outcome(record)  # also checks the record
-    fig = Figure(figsize=(8.5, 3.3))
+    if fig is None:
+        fig = Figure(figsize=FIGSIZE, dpi=100)
+    elif not isinstance(fig, Figure) or fig.axes:
+        raise ValueError("fig must be an empty matplotlib Figure")
     ax, ax_e = fig.subplots(1, 2, gridspec_kw=dict(width_ratios=[1.2, 1]))
     plots.plot_state(ax, record, 0, color="0.8", roles=False)  # the start
     plots.plot_state(ax, record, -1)
     reached = record.shapes[-1][list(controller.servoed)]
     for p, q in zip(reached, np.atleast_2d(record.targets)):  # the residual
         ax.plot([p[0], q[0]], [p[1], q[1]], ":", color="red", lw=1.2)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
     ax.set_title(
         f"{title}\nresidual $\\|e_s\\|$ = {1e3 * record.residual:.1f} mm",
-        fontsize=9,
+        fontsize=_TEXT["title"],
     )
     plots.plot_error(ax_e, record, per_point=True, log=True)
     # fewer ticks and plain tick labels: a faster redraw
     ax_e.yaxis.set_minor_locator(NullLocator())
     ax_e.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     k = float(np.asarray(controller.gain)[0, 0])
-    ax_e.set_title(f"law ({controller.law}), n = {len(record.shapes[0])}, k = {k:.2g}", fontsize=9)
+    ax_e.set_title(
+        f"law ({controller.law}), n = {len(record.shapes[0])}, k = {k:.2g}",
+        fontsize=_TEXT["title"],
+    )
+    for a in (ax, ax_e):  # the sizes do not depend on the caller's rcParams
+        a.tick_params(labelsize=_TEXT["ticks"])
+        a.xaxis.label.set_fontsize(_TEXT["label"])
+        a.yaxis.label.set_fontsize(_TEXT["label"])
     # a fixed layout: faster than tight_layout
-    fig.subplots_adjust(left=0.08, right=0.985, bottom=0.15, top=0.86, wspace=0.28)
+    fig.subplots_adjust(left=0.1, right=0.985, bottom=0.16, top=0.85, wspace=0.38)
     return fig
 
 
@@ -230,7 +250,7 @@ def png(fig: Figure, dpi: float = 100.0) -> bytes:
     fig : matplotlib.figure.Figure
         The figure (e.g. from :func:`draw`).
     dpi : float, optional
-        Pixels per inch (default 100: the figure of :func:`draw` is 850 x 330 pixels).
+        Pixels per inch (default 100: the figure of :func:`draw` is 680 x 300 pixels).
 
     Returns
     -------

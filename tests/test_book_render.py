@@ -250,10 +250,7 @@ def measured() -> dict[str, dict]:
 
 #: pages with lines too long that are edited elsewhere: expected to fail until they are fixed
 #: (strict: the day they pass, the test says so and the entry must go)
-KNOWN_WIDE = {
-    "notebooks/08_explore_sliders.html": "a code line of 111 and an output line of 121 "
-    "characters in chapter 8 (notebooks/08_explore_sliders.ipynb)",
-}
+KNOWN_WIDE: dict[str, str] = {}
 
 
 def _measured(measured, rel) -> dict:

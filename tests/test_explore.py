@@ -99,7 +99,7 @@ def test_outcome_rejects_what_is_not_a_record():
 def test_draw_shows_the_run_with_labelled_axes(default_run):
     rec, ctrl = default_run
     fig = explore.draw(rec, ctrl)
-    assert tuple(fig.get_size_inches()) == (8.5, 3.3)
+    assert tuple(fig.get_size_inches()) == explore.FIGSIZE == (6.8, 3.0)
     ax, ax_e = fig.axes
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("x [m]", "y [m]")
     assert ax_e.get_xlabel() == "t [s]" and ax_e.get_ylabel() == "position error [m]"
@@ -121,6 +121,45 @@ def test_draw_shows_the_run_with_labelled_axes(default_run):
     )
 
 
+@pytest.mark.parametrize(
+    "args",
+    [
+        (60, 1.0, "ends", explore.NODES, explore.TARGETS),
+        (60, 1.0, "ends", explore.NODES, [[0.1, 0.3], [0.9, 0.3]]),  # the stretch limit
+        (60, 1.0, "pose", [40], [[1.1, 0.4]]),
+        (12, 4.0, "pose", [8], [[0.5, -0.5]]),
+    ],
+)
+def test_the_figure_reads_well_in_the_column_as_saved(args):
+    # png() saves the whole figure (no tight crop), and the sliders show it at its size in
+    # pixels, scaled down to the column when wider. figure_problems models a figure shown at
+    # its tight bounding box (plus the margins), so the column is given to it scaled by the
+    # ratio of that box to the whole figure: then its scale is the one of the saved figure.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from asap import plots
+
+    fig = explore.draw(*explore.run(*args))
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    box = fig.get_tightbbox(renderer)
+    width, height = fig.get_size_inches()
+    # nothing is drawn outside the figure, so the saved PNG shows all of it
+    assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= width and box.y1 <= height
+    shown = box.width + 2 * float(plots.mpl.rcParams["savefig.pad_inches"])
+    assert plots.figure_problems(fig, width_in=plots.BOOK_WIDTH_IN * shown / width) == []
+
+
+def test_draw_into_a_given_figure(default_run):
+    from matplotlib.figure import Figure
+
+    given = Figure(figsize=(5.0, 2.5))
+    assert explore.draw(*default_run, fig=given) is given and len(given.axes) == 2
+    with pytest.raises(ValueError, match="empty"):
+        explore.draw(*default_run, fig=given)  # it has axes now
+    with pytest.raises(ValueError, match="empty"):
+        explore.draw(*default_run, fig="figure")
+
+
 def test_draw_rejects_what_is_not_a_controller(default_run):
     rec, _ = default_run
     with pytest.raises(ValueError, match="controller"):
@@ -131,9 +170,9 @@ def test_png_is_a_png_of_the_figures_size(default_run):
     data = explore.png(explore.draw(*default_run))
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     width, height = struct.unpack(">II", data[16:24])
-    assert (width, height) == (850, 330)
+    assert (width, height) == (680, 300)
     w2, h2 = struct.unpack(">II", explore.png(explore.draw(*default_run), dpi=50)[16:24])
-    assert (w2, h2) == (425, 165)
+    assert (w2, h2) == (340, 150)
 
 
 @pytest.mark.parametrize("bad", [dict(fig="figure"), dict(dpi=0.0), dict(dpi=float("nan"))])

@@ -31,6 +31,17 @@ from packaging.requirements import Requirement
 
 CHAPTER = ROOT / "notebooks" / "08_explore_sliders.ipynb"
 MANAGER = "@jupyter-widgets/jupyterlab-manager"
+#: true once every code cell of the open notebook has an execution count: JupyterLab sets it
+#: from the kernel's reply, so the last cell has then finished
+EVERY_CELL_RAN = """() => {
+  const cells = window.jupyterapp?.shell.currentWidget?.content?.model?.cells;
+  if (!cells || cells.length === 0) return false;
+  for (let i = 0; i < cells.length; i++) {
+    const cell = cells.get(i);
+    if (cell.type === "code" && cell.executionCount == null) return false;
+  }
+  return true;
+}"""
 
 
 def test_the_widget_front_end_is_the_one_ipywidgets_asks_for():
@@ -92,7 +103,7 @@ def test_chapter_8_runs_and_redraws_live_in_jupyterlab(tmp_path: Path, capsys):
         page.goto(f"http://127.0.0.1:{port}/lab/tree/{CHAPTER.name}?token={token}")
         page.wait_for_function(f"() => {kernel}?.status === 'idle'")
         page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
-        page.wait_for_selector("text=chapter computed in")  # the output of the last code cell
+        page.wait_for_function(EVERY_CELL_RAN)
         notebook = page.locator(".jp-Notebook")
         errors = notebook.locator('[data-mime-type="application/vnd.jupyter.error"]')
         assert errors.count() == 0, errors.all_inner_texts()

@@ -8,15 +8,13 @@ build:
   (``assert`` statements and nothing for the reader), and prints no
   Markdown table (myst-nb renders Markdown output as CommonMark, which has no
   tables: ``asap.report.Table`` renders everywhere);
-* the chapters 2-7 and 9-12 go further: no shown cell has a top-level
+* the chapters 2-12 go further: no shown cell has a top-level
   ``assert`` (the checks are in hidden cells right after), hidden cells
   print nothing, the first code cell installs the figure check
   (``asap.plots.use_book_style``), every cell that shows a figure gives it a
   caption and a name for ``{numref}`` (cell metadata ``mystnb.figure``), no
   cell reports the notebook's run time, and no code line is longer than 88
   characters.
-
-Chapter 8 (``08_explore_sliders.ipynb``) is held to the first group only.
 """
 
 from __future__ import annotations
@@ -31,7 +29,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 #: the chapters whose every cell follows the book's conventions
-STRICT = {"02", "03", "04", "05", "06", "07", "09", "10", "11", "12"}
+STRICT = {"02", "03", "04", "05", "06", "07", "08", "09", "10", "11", "12"}
 HIDDEN_TAGS = {"remove-input", "remove-cell", "hide-input"}
 #: calls that put something in front of the reader
 SHOWS = {"print", "display", "show", "HTML", "draw"}
@@ -150,7 +148,7 @@ def notebook(request) -> Path:
 
 
 def test_there_are_chapters():
-    assert {_chapter(p) for p in NOTEBOOKS} >= STRICT | {"08"}
+    assert {_chapter(p) for p in NOTEBOOKS} >= STRICT
 
 
 def test_stored_without_outputs(notebook):
