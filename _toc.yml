@@ -33,7 +33,8 @@ parts:
   - caption: Beyond the paper
     numbered: true
     chapters:
-      - file: notebooks/12_benchmark              # five Jacobians, two rods, 200 tasks
+      - file: notebooks/09_where_it_works         # when a constant Jacobian converges
+      - file: notebooks/12_benchmark              # seven Jacobians, three rods
 
   - caption: Back matter
     numbered: false
