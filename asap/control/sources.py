@@ -31,7 +31,16 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_count, as_nodes, as_points, as_positive, as_rest, dofs, frozen
+from .._checks import (
+    as_array,
+    as_count,
+    as_nodes,
+    as_points,
+    as_positive,
+    as_rest,
+    dofs,
+    frozen,
+)
 from ..geometry import S
 from ..jacobian import gripper_poses_jacobian, servo_jacobian
 from ..model import ASAPModel
@@ -63,6 +72,23 @@ class _Source:
         self.rig = rig
         self.servoed = tuple(sv)
         self.grip_lengths = frozen(rig.grip_lengths(c))
+
+    def _state(self, gripper_state: ArrayLike) -> NDArray[np.float64]:
+        """The grippers' state as a checked ``(n_grippers, gripper_dof)`` array of its own (a copy,
+        so that a source that keeps it is not changed by the caller's later edits)."""
+        rig = self.rig
+        if gripper_state is None:
+            raise ValueError(
+                f"{type(self).__name__} needs the grippers' state: the ({rig.n_grippers}, "
+                f"{rig.gripper_dof}) array of {'[x, y, beta]' if rig.law == 13 else '[x, y]'} rows"
+            )
+        st = as_array(gripper_state, "gripper_state")
+        if st.shape not in ((rig.n_grippers, rig.gripper_dof), (rig.state_size,)):
+            raise ValueError(
+                f"gripper_state must have shape ({rig.n_grippers}, {rig.gripper_dof}) "
+                f"({'[x, y, beta]' if rig.law == 13 else '[x, y]'} rows), got {np.shape(gripper_state)}"
+            )
+        return st.reshape(rig.n_grippers, rig.gripper_dof)
 
     def _compose(self, J_nodes: NDArray[np.float64], gripper_state) -> NDArray[np.float64]:
         """``J_nodes`` for law (11); ``J_nodes J_gp(beta)`` (eq. (12)) for law (13)."""
@@ -224,9 +250,10 @@ class Broyden(_Source):
     def observe(self, shape: ArrayLike, gripper_state: ArrayLike) -> None:
         """Broyden update from the change since the previous observation."""
         x = as_points(shape, "shape", n=len(self.rest))[list(self.servoed)].ravel()
-        g = np.asarray(gripper_state, dtype=float).ravel()
+        state = self._state(gripper_state)
+        g = state.ravel()
         if self._J is None:
-            poses = np.asarray(gripper_state).reshape(-1, 3) if self.rig.law == 13 else None
+            poses = state if self.rig.law == 13 else None
             self._J = self.start.jacobian(x.reshape(-1, 2), poses)
         elif self._prev is not None:
             dx, dq = x - self._prev[0], g - self._prev[1]
@@ -444,7 +471,7 @@ class AdaptiveASAP(_Source):
     def observe(self, shape: ArrayLike, gripper_state: ArrayLike) -> None:
         """Update the correction from the motion since the last update (when it is large enough)."""
         x = as_points(shape, "shape", n=len(self.rest))[list(self.servoed)].ravel()
-        state = np.asarray(gripper_state, dtype=float)
+        state = self._state(gripper_state)
         g = state.ravel()
         if self._C is None:
             self._C = np.zeros_like(self._base(state if self.rig.law == 13 else None))
