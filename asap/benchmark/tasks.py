@@ -304,7 +304,8 @@ def generate_tasks(
     ------
     ValueError
         For an unknown plant, family or split, or if the settings make acceptable
-        tasks too rare (every draw rejected).
+        tasks too rare: :data:`MAX_DRAWS_PER_TASK` draws in a row rejected (the
+        message names the plant, the family and how many draws each check rejected).
     """
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r}: use one of {', '.join(PLANTS)}")
@@ -317,20 +318,29 @@ def generate_tasks(
     n = settings.n
     tasks: list[Task] = []
     draws = 0
+    rejected: dict[str, int] = {}  # why the draws of the current task were rejected
+
+    def reject(reason: str) -> None:
+        rejected[reason] = rejected.get(reason, 0) + 1
+
     while len(tasks) < count:
+        family = families[len(tasks) % len(families)]
         draws += 1
         if draws > MAX_DRAWS_PER_TASK:
+            why = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items(), key=lambda kv: -kv[1]))
             raise ValueError(
-                f"generate_tasks rejected {draws - 1} draws in a row for task {len(tasks)}: with these "
-                f"settings ({settings}) nearly every goal strains the rod by more than "
-                f"{MAX_TASK_STRAIN:.1%} or fails to settle; use a stiffer or longer rod"
+                f"generate_tasks gave up on {plant} task {len(tasks)} (family {family!r}): all "
+                f"MAX_DRAWS_PER_TASK = {MAX_DRAWS_PER_TASK} draws were rejected ({why}); a goal "
+                f"shape may strain an edge by at most MAX_TASK_STRAIN = {MAX_TASK_STRAIN:.1%} and "
+                f"the drive must settle. Settings: n={n}, length={settings.length}, "
+                f"EA={settings.EA}, EI={settings.EI}; a stiffer (larger EA) or finer rod helps"
             )
-        family = families[len(tasks) % len(families)]
         curvature = 0.0 if rng.random() < 0.5 else float(rng.uniform(-2.0, 2.0))
         gripped, grippers, anchored, pool = _grasp(family, n)
         k = int(rng.integers(3, 5)) if family == "hard" else int(rng.integers(1, 4))
         servoed = sorted(int(i) for i in rng.choice(pool, size=k, replace=False))
         if min(np.diff(servoed), default=99) < 3:
+            reject("servoed nodes closer than 3 apart")
             continue
         task = Task(
             len(tasks),
@@ -350,21 +360,26 @@ def generate_tasks(
         start = rig.state(rest)
         waypoints = _waypoints(family, rng, start, rig, rest)
         if waypoints is None:
+            reject("grippers too far apart or turned too far")
             continue
         p = make_plant(plant, rest, rig, settings)
         try:
             q = drive(p, task, start, waypoints, 40, rig.grip_lengths(rest))
         except PlantError:
+            reject("drive did not settle")
             continue
         if not getattr(p, "converged", True) or not np.all(np.isfinite(q)):
+            reject("drive did not settle")
             continue
         edges = np.hypot(*np.diff(q, axis=0).T) / np.hypot(*np.diff(rest, axis=0).T)
         if np.abs(edges - 1.0).max() > MAX_TASK_STRAIN:
+            reject("strain above the cap")
             continue  # the goal would stretch or squash the rod: not a shape-servoing task
         task.waypoints = [np.asarray(w).tolist() for w in waypoints]
         task.targets = q[servoed].tolist()
         tasks.append(task)
         draws = 0
+        rejected.clear()
     return tasks
 
 
