@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 import platform
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import fields
 
 import numpy as np
@@ -50,6 +50,29 @@ DETERMINISTIC_FIELDS = (
 """Result fields that a re-run must reproduce (timings are not among them)."""
 
 _RESULT_FIELDS = {f.name: f.type for f in fields(Result)}
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_list_of(typ: type) -> Callable[[object], bool]:
+    return lambda v: (
+        isinstance(v, list) and all(isinstance(x, typ) and not isinstance(x, bool) for x in v)
+    )
+
+
+#: What the top-level entries of a results file must be (besides the settings and the runs).
+_PAYLOAD_TYPES = {
+    "success_tol": ("a number", _is_number),
+    "budgets": ("a list of step counts", _is_list_of(int)),
+    "conditions": ("a dict of sensing conditions", lambda v: isinstance(v, dict)),
+    "plants": ("a list of plant names", _is_list_of(str)),
+    "controllers": ("a list of controller names", _is_list_of(str)),
+    "sweeps": ("a dict of tuning sweeps by plant", lambda v: isinstance(v, dict)),
+    "chosen": ("a dict of chosen parameters by plant", lambda v: isinstance(v, dict)),
+    "table": ("a list of headline rows", lambda v: isinstance(v, list)),
+}
 
 
 def success_at(result: dict, budget: int = STEP_BUDGET) -> bool:
@@ -136,6 +159,9 @@ def _check_payload(payload: object, path: str) -> None:
     missing = [k for k in RESULT_KEYS if k not in payload]
     if missing:
         raise ValueError(f"{path} is not a benchmark results file: it lacks {', '.join(missing)}")
+    for key, (what, ok) in _PAYLOAD_TYPES.items():
+        if not ok(payload[key]):
+            raise ValueError(f"{path}: {key!r} must be {what}, got {payload[key]!r:.80}")
     Settings.from_dict(payload["settings"])
     if not isinstance(payload["results"], list):
         raise ValueError(f"{path}: 'results' must be a list of runs")
@@ -167,7 +193,8 @@ def load_results(path: str) -> dict:
     Raises
     ------
     ValueError
-        If a key is missing or a run has the wrong keys or types.
+        If a key is missing or has the wrong type, or a run has the wrong keys or
+        types; the message names the file and the key.
     """
     with open(path) as fh:
         payload = json.load(fh)
@@ -255,11 +282,15 @@ def missing_runs(
 
 
 def with_task_fields(results: Iterable[dict], tasks: dict[str, list[Task]]) -> list[dict]:
-    """Copies of the runs with their task's ``n_servoed`` (1-3) and ``curved`` (bool) added."""
-    index = {(p, t.id): t for p, ts in tasks.items() for t in ts}
+    """Copies of the runs with their task's ``n_servoed`` (1-4) and ``curved`` (bool) added.
+
+    A run is joined to the task of its plant, split and id (the tuning and the test
+    suite number their tasks from 0 alike; a run without a ``split`` is a test run).
+    """
+    index = {(p, t.split, t.id): t for p, ts in tasks.items() for t in ts}
     out = []
     for r in results:
-        t = index[(r["plant"], r["task"])]
+        t = index[(r["plant"], r.get("split", "test"), r["task"])]
         out.append({**r, "n_servoed": len(t.servoed), "curved": abs(t.curvature) > 1e-12})
     return out
 
