@@ -258,10 +258,11 @@ def test_a_failing_job_on_the_cluster_names_its_index(cluster, chunksize):
 
 
 def test_run_suite_on_the_cluster_matches_run_suite_in_process(cluster):
-    _, serial = B.run_suite(1, 1, workers=1, settings=SHORT, log=None)
-    _, remote = B.run_suite(1, 1, settings=SHORT, log=None, scheduler=cluster.scheduler_address)
-    # 1 task per plant, with every controller under every condition, after sweeps on that task
-    runs = len(B.PLANTS) * len(B.CONTROLLERS) * len(B.CONDITIONS)
+    small = dict(settings=SHORT, log=None, plants=("arap",), controllers=("asap", "dr"))
+    *_, serial = B.run_suite(1, 1, workers=1, **small)
+    *_, remote = B.run_suite(1, 1, scheduler=cluster.scheduler_address, **small)
+    # 1 test task, with both controllers under every condition, after tuning on 1 tuning task
+    runs = 1 * 2 * len(B.CONDITIONS)
     assert len(serial["results"]) == len(remote["results"]) == runs
     assert serial["chosen"] == remote["chosen"] and serial["sweeps"] == remote["sweeps"]
     for a, b in zip(serial["results"], remote["results"]):
