@@ -88,7 +88,8 @@ def test_rest_arap_for_pose_grippers_turns_with_the_gripper():
     grip = float(np.hypot(*(rest[N - 1] - rest[N - 2])))
     J1, J2 = src.J_rest[:, 0:2], src.J_rest[:, 2:4]
     beta = turned[0, 2]
-    d = 0.5 * grip * np.array([np.sin(beta), -np.cos(beta)])  # d(node 1)/d(beta) = -d(node 2)/d(beta)
+    # node 1 at centre - (l/2)(cos, sin) beta, node 2 at centre + (l/2)(cos, sin) beta:
+    d = 0.5 * grip * np.array([np.sin(beta), -np.cos(beta)])  # = d(node 1)/d(beta) = -d(node 2)/...
     assert np.allclose(b[:, 2], J1 @ d - J2 @ d, atol=1e-12)
 
 
