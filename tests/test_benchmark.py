@@ -507,13 +507,20 @@ class SpyRunner:
         return made_up(job)
 
 
+def tuning_task(i: int, plant: str = "arap", pose: bool = False) -> B.Task:
+    """A tuning task the stand-in runner never runs (only its identity matters)."""
+    if pose:
+        return B.Task(
+            i, plant, "line-pose", 0.0, [10], None, [[N - 2, N - 1]], [0, 1], [], [], "tuning"
+        )
+    return B.Task(i, plant, "line-ends", 0.0, [10], [0, N - 1], None, [], [], [], "tuning")
+
+
 def test_tune_searches_each_grid_one_parameter_at_a_time_on_the_tuning_tasks():
     tuning = {
-        "arap": [B.Task(i, "arap", "line-ends", 0.0, [10], [0, N - 1], None, [], [], [], "tuning")
-                 for i in range(2)],
-        "elastic": [B.Task(0, "elastic", "line-pose", 0.0, [10], None, [[N - 2, N - 1]], [0, 1],
-                           [], [], "tuning")],
-    }  # fmt: skip
+        "arap": [tuning_task(0), tuning_task(1)],
+        "elastic": [tuning_task(0, "elastic", True)],
+    }
     spy = SpyRunner()
     chosen, sweeps = B.tune(spy, tuning, SHORT)
     # the made-up optimum is found for every controller and plant, from the grids only
@@ -553,8 +560,7 @@ def test_tune_searches_each_grid_one_parameter_at_a_time_on_the_tuning_tasks():
 
 
 def test_broyden_without_dr_starts_from_the_default_decay():
-    tuning = {"arap": [B.Task(0, "arap", "line-ends", 0.0, [10], [0, N - 1], None, [], [], [],
-                              "tuning")]}  # fmt: skip
+    tuning = {"arap": [tuning_task(0)]}
     spy = SpyRunner()
     chosen, _ = B.tune(spy, tuning, SHORT, controllers=("asap", "broyden"))
     assert chosen["arap"]["broyden"] == {**BEST["broyden"], "k": B.DEFAULTS["k"]}
@@ -575,8 +581,12 @@ def test_run_suite_tunes_on_the_tuning_suite_and_tests_on_the_test_suite(monkeyp
             if steps is not None:  # a tuning run
                 return made_up(job)
             return dataclasses.asdict(
-                B.Result(task.id, task.plant, task.family, controller, condition, True, 7, 1e-4,
-                         0.1, 0.0, 0.0, 10.0, 1, split=task.split, params=params)
+                B.Result(
+                    task=task.id, plant=task.plant, family=task.family, controller=controller,
+                    condition=condition, success=True, steps=7, final_error=1e-4, path_length=0.1,
+                    max_stretch=0.0, max_compression=0.0, step_time_us=10.0, sensed_nodes=1,
+                    split=task.split, params=params,
+                )
             )  # fmt: skip
 
     monkeypatch.setattr(run_module, "Runner", Spy)
@@ -611,3 +621,27 @@ def test_run_suite_checks_its_runner_arguments_first():
         B.run_suite(1, 1, workers=0, log=None)
     with pytest.raises(ValueError, match="both given"):
         B.run_suite(1, 1, workers=2, scheduler="tcp://localhost:1", log=None)
+
+
+def test_tuning_runs_are_real_runs_with_the_tuning_budget(arap_suites, monkeypatch):
+    """The jobs tune builds are what the worker function runs: real runs, cut at TUNING_STEPS."""
+    monkeypatch.setattr(run_module, "TUNING_STEPS", 3)
+    results = []
+
+    class PassThrough(SpyRunner):
+        def answer(self, job):
+            out = run_module._run(job)
+            results.append((job, out))
+            return out
+
+    tuning = {"arap": arap_suites[0][:1]}
+    chosen, sweeps = B.tune(PassThrough(), tuning, SHORT, controllers=("asap",))
+    assert len(results) == len(B.GRIDS["asap"]["gain"]) * len(B.TUNING_CONDITIONS)
+    for job, out in results:
+        assert out["steps"] == 3 and not out["success"]  # no task is solved in 3 steps
+        assert (out["task"], out["split"], out["controller"]) == (0, "tuning", "asap")
+        assert out["params"] == job[3] and out["condition"] == job[2]
+    # the best gain is the one whose runs end closest to the targets
+    errors = {v: [o["final_error"] for j, o in results if j[3]["gain"] == v] for v in (0.5, 1, 2)}
+    best = min(errors, key=lambda v: np.median(errors[v]))
+    assert chosen["arap"]["asap"] == {"gain": best}

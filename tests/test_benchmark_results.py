@@ -222,6 +222,13 @@ def test_pick_reruns_is_seeded_cheap_and_covers_every_plant_and_controller():
     picks = B.pick_reruns(runs, 10, seed=4, max_steps=150)
     assert picks == B.pick_reruns(runs, 10, seed=4, max_steps=150)
     assert picks != B.pick_reruns(runs, 10, seed=5, max_steps=150)
+    # the seed orders the groups too (ties are broken at random), not only the run in a group
+    firsts = {
+        (r["plant"], r["controller"], r["condition"])
+        for s in range(10)
+        for r in B.pick_reruns(runs, 1, seed=s, max_steps=150)
+    }
+    assert len(firsts) > 1
     assert len(picks) == 10 and all(p["steps"] <= 150 for p in picks)
     assert all(any(p is r for r in runs) for p in picks)  # stored runs, not copies
     groups = [(p["plant"], p["controller"], p["condition"]) for p in picks]
@@ -248,7 +255,8 @@ def headline_runs():
     40 steps; the oracle none. Noise runs (all fast successes) must not count."""
     runs = []
     for t in range(10):
-        steps, ok = (100, True) if t < 5 else (600, True) if t < 8 else (1200, False)
+        # the slow successes first: a median of the first few would not be 100
+        steps, ok = (600, True) if t < 3 else (100, True) if t < 8 else (1200, False)
         runs.append(run("arap", t, "asap", "clean", ok, steps))
         runs.append(run("arap", t, "asap", "noise", True, 10))
         runs.append(run("arap", t, "dr", "clean", True, 40))
@@ -286,10 +294,11 @@ def test_headline_cells_counted_by_hand():
     assert asap_row[2:4] == ["50 % [24–76]", "80 % [49–94]"] == [cell(5), cell(8)]
     assert dr_row[2:] == ["100 % [72–100]", "100 % [72–100]", "40 [40–40]", "10"]
     assert oracle_row[2:] == ["0 % [0–28]", "0 % [0–28]", "–", "10"]
-    # asap's successes: five at 100 steps and three at 600: median 100; a resampled median
-    # of 8 runs is the mean of its 4th and 5th values, so 100, 350 or 600
-    m, lo, hi = re.fullmatch(r"(\d+) \[(\d+)–(\d+)\]", asap_row[4]).groups()
-    assert m == "100" and {lo, hi} <= {"100", "350", "600"} and int(lo) <= 100 <= int(hi)
+    # asap's successes: five at 100 steps and three at 600, median 100. A resampled median
+    # of 8 is the mean of its 4th and 5th values: 100 if X >= 5 of the 8 draws are 100s,
+    # 350 if X = 4, 600 if X <= 3, X ~ Bin(8, 5/8): P(X >= 5) = 0.651, P(X <= 3) = 0.137.
+    # Both exceed 2.5 % by far, so the 95 % percentile interval is [100, 600].
+    assert asap_row[4] == "100 [100–600]"
     assert asap_row[5] == "10"
     # another condition, another count; a single budget gives one success column
     noise = B.headline(headline_runs(), plants=("arap",), condition="noise", budgets=(300,))
