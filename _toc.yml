@@ -48,5 +48,6 @@ parts:
           - file: book/api/loop
           - file: book/api/benchmark
           - file: book/api/experiments
+          - file: book/api/analysis
           - file: book/api/report
           - file: book/api/plots

@@ -317,6 +317,11 @@ API_MODULES = (
     "asap.plots",
     "asap.experiments.fig3",
     "asap.experiments.table1",
+    "asap.experiments.validity_map",
+    "asap.experiments.grasp_selection",
+    "asap.validity",
+    "asap.grasp",
+    "asap.stats",
 )
 
 
