@@ -19,7 +19,14 @@ every candidate grasp with two offline models of the rod and returns the best:
 The score is that worst rate; a grasp whose ARAP model cannot reach the targets,
 or reaches them only by straining an edge by more than ``max_strain`` (an ARAP
 rod stretches to any target; a real one does not), scores minus infinity.
-Nothing is run on the plant.
+
+Positive rates are a local, force-free statement: a loop with positive rates
+can still be stopped by a force-limited robot when the offline law pulls the
+grippers apart (the chapter on where the offline Jacobian works). So
+:func:`choose_grasp` finally runs the offline law in closed loop **on the ARAP
+model** (:func:`asap.simulate` with the robot's strain limit) for the best few
+grasps, best score first, and takes the first that reaches the targets on the
+model. Nothing is run on the plant.
 """
 
 from __future__ import annotations
@@ -35,12 +42,21 @@ from ._checks import as_count, as_nodes, as_points, as_positive, as_rest
 from .control import ShapeController
 from .geometry import edge_strain
 from .jacobian import servo_jacobian
+from .loop import LoopSettings, simulate
 from .model import ASAPModel
 from .plants import ARAPRod, PlantError
 from .rig import Rig
 from .validity import path_report, plant_jacobian
 
-__all__ = ["MAX_STRAIN", "REACH_TOL", "GraspScore", "choose_grasp", "score_grasps"]
+__all__ = [
+    "MAX_STRAIN",
+    "MODEL_LOOP",
+    "REACH_TOL",
+    "GraspScore",
+    "choose_grasp",
+    "model_loop_reaches",
+    "score_grasps",
+]
 
 #: Targets farther than this [m] from what a grasp's ARAP model reaches make it unusable (a tenth of
 #: the success tolerance: a grasp that only nearly reaches them leaves the loop stalled at millimetres).
@@ -48,6 +64,11 @@ REACH_TOL = 1e-4
 #: A grasp whose ARAP model reaches the targets only by straining an edge by more than this is unusable
 #: by default (the loops of this package limit the rod's strain to 2 %).
 MAX_STRAIN = 0.02
+#: The closed loop :func:`choose_grasp` runs on the ARAP model of the best grasps: the benchmark's
+#: robot (0.1 s period, 0.1 m/s, 0.5 rad/s, 1 mm, a 2 % strain limit), 100 s.
+MODEL_LOOP = LoopSettings(
+    dt=0.1, steps=1000, tol=1e-3, max_speed=0.1, max_rate=0.5, max_strain=MAX_STRAIN
+)
 
 
 @dataclass(frozen=True)
@@ -224,6 +245,51 @@ def _neighbours(rig: Rig, n: int, reach: int, closed: bool) -> list[Rig]:
     return out
 
 
+def model_loop_reaches(
+    rest: ArrayLike,
+    servoed: Sequence[int],
+    targets: ArrayLike,
+    rig: Rig,
+    loop: LoopSettings = MODEL_LOOP,
+) -> bool:
+    """Whether the offline law (11)/(13) reaches the targets in closed loop on an ARAP model.
+
+    Runs :func:`asap.simulate` with the offline ASAP controller on
+    :class:`asap.ARAPRod` (a model of the rod evaluated offline, not the plant)
+    from rest, with ``loop`` (by default :data:`MODEL_LOOP`, whose strain limit
+    stops a robot that would stretch the rod).
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    servoed : sequence of int
+        The servoed nodes.
+    targets : array_like
+        ``(n_s, 2)`` their targets [m].
+    rig : Rig
+        The grasp.
+    loop : LoopSettings, optional
+        The closed loop.
+
+    Returns
+    -------
+    bool
+        True if the loop ended within ``loop.tol`` of the targets.
+    """
+    c = as_rest(rest, rig.closed)
+    sv = as_nodes(servoed, "servoed", len(c))
+    tg = as_points(targets, "targets", n=len(sv))
+    if not isinstance(loop, LoopSettings):
+        raise TypeError(f"loop must be a LoopSettings, got {type(loop).__name__}")
+    cc = rig.check(c, servoed=sv)
+    try:
+        rec = simulate(ShapeController(cc, sv, rig), ARAPRod(cc, rig), tg, loop)
+    except (PlantError, ValueError, np.linalg.LinAlgError):
+        return False
+    return bool(rec.converged)
+
+
 def choose_grasp(
     rest: ArrayLike,
     servoed: Sequence[int],
@@ -237,6 +303,7 @@ def choose_grasp(
     stride: int = 3,
     keep: int = 5,
     max_strain: float = MAX_STRAIN,
+    loop: LoopSettings | None = MODEL_LOOP,
 ) -> Rig:
     """Choose where to grip for a shape-servoing task, offline (the paper's future work).
 
@@ -272,13 +339,18 @@ def choose_grasp(
         (each node moved by up to ``stride // 2``) scored in full.
     max_strain : float, optional
         Largest edge strain at the targets of a usable grasp (:data:`MAX_STRAIN`).
+    loop : LoopSettings or None, optional
+        The closed loop run on the ARAP model of the ``keep`` best-scored grasps
+        (:func:`model_loop_reaches`); ``None`` skips it (the best score wins).
 
     Returns
     -------
     Rig
         The best grasp: of those whose ARAP model reaches the targets (within
-        :data:`REACH_TOL`, straining no edge by more than ``max_strain``), the one
-        with the best worst rate; if none does, the one that comes closest.
+        :data:`REACH_TOL`, straining no edge by more than ``max_strain``), the
+        first by worst rate whose closed loop on the model arrives (or, if none
+        does, the best by worst rate); if no grasp reaches the targets, the one
+        that comes closest.
 
     Raises
     ------
@@ -302,6 +374,9 @@ def choose_grasp(
         raise ValueError(f"kind must be 'position' or 'pose', got {kind!r}")
     count = as_count(count, "count", minimum=1)
     stride = as_count(stride, "stride", minimum=1)
+    keep = as_count(keep, "keep", minimum=1)
+    if loop is not None and not isinstance(loop, LoopSettings):
+        raise TypeError(f"loop must be a LoopSettings or None, got {type(loop).__name__}")
     anch = tuple(as_nodes(anchored, "anchored", len(c), allow_empty=True))
     candidates_given = candidates
     if candidates is None:
@@ -339,4 +414,8 @@ def choose_grasp(
     best = scores[0]  # reachable ones by their worst rate, then the others by residual
     if not np.isfinite(best.residual):
         raise ValueError("no candidate grasp's ARAP model settles on the way to the targets")
+    if loop is not None:
+        for g in [g for g in scores if np.isfinite(g.score)][:keep]:
+            if model_loop_reaches(c, sv, targets, g.rig, loop):
+                return g.rig
     return best.rig

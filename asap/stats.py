@@ -3,6 +3,8 @@
 * :func:`wilson_interval`: a confidence interval for a success rate;
 * :func:`bootstrap_median`: a percentile bootstrap interval for a median (seeded);
 * :func:`mcnemar`: the exact McNemar test of two controllers on the same tasks;
+* :func:`paired_difference_interval`: a confidence interval for the difference of two
+  success rates on the same tasks (Newcombe's method 10);
 * :func:`holm`: Holm's step-down adjustment of a family of p-values.
 """
 
@@ -14,7 +16,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import binomtest, norm
 
-__all__ = ["bootstrap_median", "holm", "mcnemar", "wilson_interval"]
+__all__ = [
+    "bootstrap_median",
+    "holm",
+    "mcnemar",
+    "paired_difference_interval",
+    "wilson_interval",
+]
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -48,7 +56,7 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
     denom = 1 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denom
     half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
 
 
 def bootstrap_median(
@@ -110,6 +118,64 @@ def mcnemar(a: Sequence[bool], b: Sequence[bool]) -> dict:
     b01 = int(np.sum(~x & y))
     p = 1.0 if b10 + b01 == 0 else float(binomtest(b10, b10 + b01, 0.5).pvalue)
     return {"b10": b10, "b01": b01, "n": int(x.size), "p": p}
+
+
+def paired_difference_interval(
+    a: Sequence[bool], b: Sequence[bool], confidence: float = 0.95
+) -> tuple[float, float, float]:
+    """The difference of two success rates on the same tasks, with Newcombe's interval.
+
+    With ``n`` tasks, ``n11`` where both succeed, ``n10`` where only ``a`` does,
+    ``n01`` where only ``b`` does and ``n00`` where neither does, the difference is
+    ``d = (n10 - n01) / n``. The interval is method 10 of Newcombe (1998,
+    *Statistics in Medicine* 17: 2635-2650): the Wilson intervals ``[l1, u1]`` and
+    ``[l2, u2]`` of the two rates combined with the correlation ``phi`` of the
+    paired outcomes,
+    ``d - sqrt((p1 - l1)^2 - 2 phi (p1 - l1)(u2 - p2) + (u2 - p2)^2)`` to
+    ``d + sqrt((u1 - p1)^2 - 2 phi (u1 - p1)(p2 - l2) + (p2 - l2)^2)``,
+    with ``phi = 0`` when a margin is empty.
+
+    Parameters
+    ----------
+    a, b : sequence of bool
+        Success of each method on the same tasks, in the same order.
+    confidence : float, optional
+        Coverage in (0, 1).
+
+    Returns
+    -------
+    (float, float, float)
+        The difference ``rate(a) - rate(b)`` and the lower and upper bound.
+
+    Raises
+    ------
+    ValueError
+        If ``a`` and ``b`` are not paired or empty.
+
+    Examples
+    --------
+    >>> d, lo, hi = paired_difference_interval([1] * 8 + [0] * 2, [1] * 5 + [0] * 5)
+    >>> round(d, 2), round(lo, 3), round(hi, 3)
+    (0.3, 0.011, 0.528)
+    """
+    x = np.asarray(a, dtype=bool)
+    y = np.asarray(b, dtype=bool)
+    if x.shape != y.shape or x.ndim != 1 or x.size == 0:
+        raise ValueError(
+            f"a and b must be paired: one outcome per task each, got {x.shape} and {y.shape}"
+        )
+    n = x.size
+    n11, n10 = int(np.sum(x & y)), int(np.sum(x & ~y))
+    n01, n00 = int(np.sum(~x & y)), int(np.sum(~x & ~y))
+    p1, p2 = (n11 + n10) / n, (n11 + n01) / n
+    l1, u1 = wilson_interval(n11 + n10, n, confidence)
+    l2, u2 = wilson_interval(n11 + n01, n, confidence)
+    margins = (n11 + n10) * (n01 + n00) * (n11 + n01) * (n10 + n00)
+    phi = 0.0 if margins == 0 else (n11 * n00 - n10 * n01) / np.sqrt(float(margins))
+    d = p1 - p2
+    lower = d - np.sqrt(max(0.0, (p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2))
+    upper = d + np.sqrt(max(0.0, (u1 - p1) ** 2 - 2 * phi * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2))
+    return float(d), float(max(-1.0, lower)), float(min(1.0, upper))
 
 
 def holm(pvalues: ArrayLike) -> NDArray[np.float64]:

@@ -116,3 +116,28 @@ def test_inputs_are_not_modified(task):
     r, t = rest.copy(), targets.copy()
     asap.choose_grasp(r, list(servoed), t, candidates=[asap.Rig(gripped=(0, 29))])
     assert np.array_equal(r, rest) and np.array_equal(t, targets)
+
+
+def test_the_model_loop_sees_a_robot_stopped_by_stretching():
+    # one servoed node near an end, grippers at both ends pushed together: the rates are
+    # positive, but the offline law pulls the grippers apart and the 2 % strain limit stops it
+    from asap.experiments import validity_map as V
+    from asap.grasp import MODEL_LOOP, model_loop_reaches
+
+    cell = V.map_cell("arap", "ends", (5,), -0.49, 0.151, points=5)
+    assert cell["valid"] and cell["goal_rate"] > 0
+    rest, rig = V.rest_shape("ends"), V.SETUPS["ends"].rig
+    assert not model_loop_reaches(rest, [5], cell["targets"], rig)
+    free = MODEL_LOOP.replace(max_strain=None, steps=400)
+    assert model_loop_reaches(rest, [5], cell["targets"], rig, free)
+
+
+def test_the_model_loop_reaches_the_generating_grasps_targets(task):
+    from asap.grasp import model_loop_reaches
+
+    rest, servoed, targets, generating = task
+    assert model_loop_reaches(rest, servoed, targets, generating)
+    with pytest.raises(TypeError, match="loop"):
+        model_loop_reaches(rest, servoed, targets, generating, loop={"steps": 10})
+    with pytest.raises(TypeError, match="loop"):
+        asap.choose_grasp(rest, servoed, targets, loop=5)

@@ -65,3 +65,41 @@ def test_bootstrap_median_is_seeded_and_brackets_the_median():
     assert bootstrap_median([5.0]) == (5.0, 5.0, 5.0)
     with pytest.raises(ValueError):
         bootstrap_median([])
+
+
+def test_paired_difference_interval_by_hand():
+    from asap.stats import paired_difference_interval
+
+    # 10 tasks: both succeed on 5, only a on 3, neither on 2
+    a = [True] * 8 + [False] * 2
+    b = [True] * 5 + [False] * 5
+    d, lo, hi = paired_difference_interval(a, b)
+    # Wilson 95 %: 8/10 -> [0.4902, 0.9433], 5/10 -> [0.2366, 0.7634];
+    # phi = (5 * 2 - 3 * 0) / sqrt(8 * 2 * 5 * 5) = 0.5
+    l1, u1, l2, u2 = 0.49016, 0.94331, 0.23659, 0.76341
+    low = 0.3 - np.sqrt((0.8 - l1) ** 2 - (0.8 - l1) * (u2 - 0.5) + (u2 - 0.5) ** 2)
+    high = 0.3 + np.sqrt((u1 - 0.8) ** 2 - (u1 - 0.8) * (0.5 - l2) + (0.5 - l2) ** 2)
+    assert d == pytest.approx(0.3)
+    assert lo == pytest.approx(low, abs=2e-4) and hi == pytest.approx(high, abs=2e-4)
+    # swapping the methods mirrors the interval
+    d2, lo2, hi2 = paired_difference_interval(b, a)
+    assert (d2, lo2, hi2) == pytest.approx((-d, -hi, -lo))
+
+
+def test_paired_difference_interval_edges():
+    from asap.stats import paired_difference_interval
+
+    same = [True, False] * 20
+    d, lo, hi = paired_difference_interval(same, same)
+    # identical outcomes (phi = 1): the interval shrinks to the difference of the Wilson
+    # intervals' asymmetries, zero at a rate of one half
+    assert d == 0 and lo == pytest.approx(0, abs=1e-12) and hi == pytest.approx(0, abs=1e-12)
+    d, lo, hi = paired_difference_interval([True] * 30, [False] * 30)
+    assert d == 1 and hi == 1 and 0.8 < lo < 1  # phi = 0: an empty margin
+    wide = paired_difference_interval([True] * 4 + [False] * 4, [False] * 4 + [True] * 4)
+    narrow = paired_difference_interval([True] * 40 + [False] * 40, [False] * 40 + [True] * 40)
+    assert wide[2] - wide[1] > narrow[2] - narrow[1]
+    with pytest.raises(ValueError, match="paired"):
+        paired_difference_interval([True, False], [True])
+    with pytest.raises(ValueError, match="paired"):
+        paired_difference_interval([], [])

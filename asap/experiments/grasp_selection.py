@@ -17,6 +17,7 @@ in closed loop with the offline ASAP controller on the plant from rest:
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -125,9 +126,16 @@ def _run(task: GraspTask, rig: Rig, loop: LoopSettings) -> dict:
 
 
 def evaluate(task: GraspTask, loop: LoopSettings = LOOP, **choose_kw) -> dict:
-    """Choose a grasp for ``task`` offline and run the four grasps of :data:`GRASPS` in closed loop."""
+    """Choose a grasp for ``task`` offline and run the four grasps of :data:`GRASPS` in closed loop.
+
+    Returns the task's fields with ``chosen`` (the chosen nodes, or ``None`` and
+    ``chosen_error``), ``choose_time_s`` (seconds :func:`asap.choose_grasp` took,
+    not reproducible) and, per grasp, ``<grasp>_run``: ``success``, ``steps`` and
+    ``final_error`` [m] of the closed loop on the task's plant.
+    """
     rest = rest_shape()
     out = {**asdict(task)}
+    t0 = time.perf_counter()
     try:
         chosen = choose_grasp(rest, list(task.servoed), np.asarray(task.targets), **choose_kw)
         out["chosen"] = list(chosen.gripped)
@@ -135,6 +143,7 @@ def evaluate(task: GraspTask, loop: LoopSettings = LOOP, **choose_kw) -> dict:
         chosen = None
         out["chosen"] = None
         out["chosen_error"] = str(exc)[:160]
+    out["choose_time_s"] = time.perf_counter() - t0
     rigs = {
         "chosen": chosen,
         "ends": Rig.both_ends(N),
