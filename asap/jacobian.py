@@ -22,6 +22,8 @@ from .model import ASAPModel, unpinned_message
 
 __all__ = [
     "MAX_CONDITION",
+    "MAX_JACOBIAN_BYTES",
+    "MAX_SCHUR_BYTES",
     "MAX_SCHUR_SERVOED",
     "gripper_jacobian",
     "gripper_poses_jacobian",
@@ -37,6 +39,23 @@ MAX_CONDITION = 1e12
 
 #: Most servoed coordinates :func:`schur_servo_jacobian` accepts (its S_ss is dense).
 MAX_SCHUR_SERVOED = 4000
+
+#: Largest dense block ``A_ff^-1 [A_fs A_fg]`` :func:`schur_servo_jacobian` forms [bytes];
+#: beyond it the plain-matrix route is refused up front (use :func:`servo_jacobian`).
+MAX_SCHUR_BYTES = 2**29
+
+#: Largest Jacobian :func:`servo_jacobian` returns [bytes]: the dense ``2 n_s x 2 n_g``
+#: output itself; everything else it allocates is O(n).
+MAX_JACOBIAN_BYTES = 2**31
+
+#: Right-hand sides of the banded solve go in blocks of at most this many bytes.
+RHS_BLOCK_BYTES = 2**26
+
+#: With more touched gripped coordinates than this and fewer servoed ones, the transposed
+#: (one right-hand side per servoed coordinate) solve is used.
+TRANSPOSE_ABOVE = 64
+
+_gbtrf, _gbtrs = la.get_lapack_funcs(("gbtrf", "gbtrs"), dtype=np.float64)
 
 
 def _square_sparse(A) -> sp.csc_matrix:
@@ -107,7 +126,8 @@ def servo_jacobian(
     n ~ 10^4. Here the same map is computed from the model's factor
     ``A = -D^T D`` as the least-squares problem ``min |D_u q_u + D_g q_g|``
     through its augmented (banded, O(n)) system, whose condition number grows
-    only as n^2: about 1e-8 accuracy at n = 10^5.
+    only as n^2: about 1e-8 accuracy at n = 10^5. Memory is O(n) besides
+    the output, however many nodes are gripped or servoed.
 
     Parameters
     ----------
@@ -127,8 +147,10 @@ def servo_jacobian(
     ------
     ValueError
         If ``model`` is not an ASAPModel (a plain matrix goes to
-        :func:`schur_servo_jacobian`), node lists are invalid, or the gripped
-        nodes do not pin the shape (e.g. one gripped node and no anchor).
+        :func:`schur_servo_jacobian`), node lists are invalid, the gripped
+        nodes do not pin the shape (e.g. one gripped node and no anchor), or
+        the dense output alone would exceed :data:`MAX_JACOBIAN_BYTES`
+        (everything else is O(n) in memory).
 
     Examples
     --------
@@ -147,7 +169,7 @@ def servo_jacobian(
     n = model.n
     g, s, _ = partition(n, gripped, servoed)
     model.check_pinned(g[::2] // 2)
-    J = _from_factor(model.D.tocoo(), g, s, n)
+    J = _from_factor(model.D.tocoo(), g, s, n, model.closed)
     if not np.all(np.isfinite(J)):
         raise ValueError(unpinned_message(len(g) // 2))
     return J
@@ -181,8 +203,10 @@ def schur_servo_jacobian(
     ------
     ValueError
         If A is not square, symmetric and finite, node lists are invalid, more
-        than :data:`MAX_SCHUR_SERVOED` coordinates are servoed, or the Schur
-        complement is (numerically) singular.
+        than :data:`MAX_SCHUR_SERVOED` coordinates are servoed, the dense block
+        ``A_ff^-1 [A_fs A_fg]`` would exceed :data:`MAX_SCHUR_BYTES` (refused
+        before anything is built), or the Schur complement is (numerically)
+        singular.
     """
     if isinstance(A, ASAPModel):
         return servo_jacobian(A, gripped, servoed)
@@ -303,6 +327,14 @@ def _from_schur(M: sp.csr_matrix, g, s, f) -> np.ndarray:
             f"of eq. (9) is dense, {s.size}x{s.size}); use asap.servo_jacobian with an "
             "asap.ASAPModel, whose factor keeps the computation banded"
         )
+    need = 8 * f.size * (s.size + g.size)  # A_ff^-1 [A_fs A_fg], dense
+    if need > MAX_SCHUR_BYTES:
+        raise ValueError(
+            f"forming eq. (9) from a plain matrix A needs the dense {f.size} x "
+            f"{s.size + g.size} block A_ff^-1 [A_fs A_fg] ({need / 2**30:.2g} GiB, more than the "
+            f"{MAX_SCHUR_BYTES / 2**30:.2g} GiB allowed); build an asap.ASAPModel of the rest "
+            "shape and call asap.servo_jacobian, which works through A's factor in O(n) memory"
+        )
     Ms = M[s]
     Mss = Ms[:, s].toarray()
     Msg = Ms[:, g].toarray()
@@ -331,47 +363,109 @@ def _from_schur(M: sp.csr_matrix, g, s, f) -> np.ndarray:
     return -la.solve(Sss, Ssg, assume_a="sym")
 
 
-def _from_factor(D: sp.coo_matrix, g, s, n: int) -> np.ndarray:
-    """Eq. (9) through the factor A = -D^T D, well conditioned for long rods.
+def _check_output_size(ns: int, ng: int) -> None:
+    """Refuse a Jacobian whose dense ``ns x ng`` array alone exceeds :data:`MAX_JACOBIAN_BYTES`."""
+    need = 8 * ns * ng
+    if need > MAX_JACOBIAN_BYTES:
+        raise ValueError(
+            f"the servo Jacobian asked for is a dense {ns} x {ng} array ({need / 2**30:.3g} GiB), "
+            f"more than the {MAX_JACOBIAN_BYTES / 2**30:.3g} GiB allowed: servo fewer nodes, or "
+            "grip fewer, or compute it in parts (a few servoed nodes at a time)"
+        )
+
+
+def _node_rank(n: int, closed: bool) -> np.ndarray:
+    """Position of each node in the solve order: along the rod, or for a ring
+    0, n-1, 1, n-2, ... so that ring neighbours stay a few places apart (banded)."""
+    if not closed:
+        return np.arange(n)
+    order = np.empty(n, dtype=int)
+    order[0::2] = np.arange((n + 1) // 2)
+    order[1::2] = n - 1 - np.arange(n // 2)
+    rank = np.empty(n, dtype=int)
+    rank[order] = np.arange(n)
+    return rank
+
+
+def _from_factor(D: sp.coo_matrix, g, s, n: int, closed: bool = False) -> np.ndarray:
+    """Eq. (9) through the factor A = -D^T D, well conditioned for long rods, in O(n) memory.
 
     Solves ``[[alpha I, D_u], [D_u^T, 0]] [r / alpha; X] = [-D_g; 0]`` (the
     augmented system of ``min |D_u X + D_g|``), with the unknowns interleaved
-    along the rod so that the system is banded (bandwidth 7 for an open rod).
-    ``alpha ~ 1/n^2`` is of the order of the smallest singular value of D_u,
-    which keeps the augmented system's condition number at that of D_u.
+    along the rod (for a ring in the order 0, n-1, 1, n-2, ...) so that the
+    system is banded (bandwidth 7 for an open rod). ``alpha ~ 1/n^2`` is of
+    the order of the smallest singular value of D_u, which keeps the
+    augmented system's condition number at that of D_u.
+
+    Only the residual rows of triads that touch an unknown node enter (the
+    others are constant), and only the gripped coordinates those rows touch
+    have non-zero columns. The banded LU is computed once; with fewer servoed
+    than such gripped coordinates the symmetric system is solved for one
+    right-hand side per servoed coordinate instead (``J = Y^T B`` with
+    ``K Y = E_s``), and right-hand sides go in blocks, so memory stays O(n)
+    besides the output.
     """
+    _check_output_size(s.size, g.size)
     mm = D.shape[0]
     known = np.zeros(2 * n, dtype=bool)
     known[g] = True
+    kept = np.zeros(mm, dtype=bool)
+    kept[D.row[~known[D.col]]] = True  # residual rows that depend on an unknown coordinate
+    isg = known[D.col] & kept[D.row]
+    rank = _node_rank(n, closed)
     # order: residual rows of triad k sit beside the coordinates of its middle node
     res = np.arange(mm)
-    key = np.concatenate([2 * (2 * (res // 2 + 1) + res % 2) + 1, 2 * np.arange(2 * n)])
-    unknown = np.concatenate([np.ones(mm, dtype=bool), ~known])
+    mid = (res // 2 + 1) % n
+    coord = np.arange(2 * n)
+    key = np.concatenate(
+        [2 * (2 * rank[mid] + res % 2) + 1, 2 * (2 * rank[coord // 2] + coord % 2)]
+    )
+    unknown = np.concatenate([kept, ~known])
     order = np.flatnonzero(unknown)[np.argsort(key[unknown], kind="stable")]
     pos = np.full(mm + 2 * n, -1)
     pos[order] = np.arange(order.size)
     size = order.size
-    isg = known[D.col]
-    r, col, v = D.row[~isg], D.col[~isg], D.data[~isg]
+    inner = ~known[D.col]
+    r, col, v = D.row[inner], D.col[inner], D.data[inner]
     alpha = 1.0 / n**2
-    I = np.concatenate([pos[res], pos[r], pos[mm + col]])
-    J = np.concatenate([pos[res], pos[mm + col], pos[r]])
-    V = np.concatenate([np.full(mm, alpha), v, v])
-    rhs = np.zeros((size, g.size))
+    rows = np.flatnonzero(kept)
+    I = np.concatenate([pos[rows], pos[r], pos[mm + col]])
+    J = np.concatenate([pos[rows], pos[mm + col], pos[r]])
+    V = np.concatenate([np.full(rows.size, alpha), v, v])
     colmap = np.full(2 * n, -1)
     colmap[g] = np.arange(g.size)
-    rhs[pos[D.row[isg]], colmap[D.col[isg]]] = -D.data[isg]
+    out = np.zeros((s.size, g.size))
+    touched = np.unique(colmap[D.col[isg]])  # gripped coordinates with a non-zero column
+    if not touched.size or not s.size:
+        return out
+    # B: the right-hand sides -D_g, one column per touched gripped coordinate
+    local = np.full(g.size, -1)
+    local[touched] = np.arange(touched.size)
+    B = sp.csc_matrix(
+        (-D.data[isg], (pos[D.row[isg]], local[colmap[D.col[isg]]])), shape=(size, touched.size)
+    )
     lower, upper = int(np.max(I - J)), int(np.max(J - I))
-    try:
-        if lower + upper <= 64:
-            ab = np.zeros((lower + upper + 1, size))
-            ab[upper + I - J, J] = V
-            X = la.solve_banded(
-                (lower, upper), ab, rhs, overwrite_ab=True, overwrite_b=True, check_finite=False
-            )
-        else:  # a ring: the closing triads couple both ends
-            K = sp.csc_matrix((V, (I, J)), shape=(size, size))
-            X = spla.splu(K).solve(rhs)
-    except (la.LinAlgError, RuntimeError) as exc:
-        raise ValueError(unpinned_message(g.size // 2)) from exc
-    return X[pos[mm + s]]
+    ab = np.zeros((2 * lower + upper + 1, size))
+    ab[lower + upper + I - J, J] = V
+    lu, piv, info = _gbtrf(ab, lower, upper, overwrite_ab=1)
+    if info != 0:
+        raise ValueError(unpinned_message(g.size // 2))
+    srows = pos[mm + s]
+    transposed = s.size < touched.size and touched.size > TRANSPOSE_ABOVE
+    cols = s.size if transposed else touched.size
+    block = max(1, min(cols, RHS_BLOCK_BYTES // (8 * size)))
+    for start in range(0, cols, block):
+        stop = min(start + block, cols)
+        if transposed:  # K is symmetric: Y = K^-1 E_s, J = Y^T B
+            rhs = np.zeros((size, stop - start), order="F")
+            rhs[srows[start:stop], np.arange(stop - start)] = 1.0
+        else:
+            rhs = B[:, start:stop].toarray(order="F")
+        X, info = _gbtrs(lu, lower, upper, rhs, piv, overwrite_b=1)
+        if info != 0:  # pragma: no cover - only for malformed arguments
+            raise ValueError(unpinned_message(g.size // 2))
+        if transposed:
+            out[start:stop, touched] = (B.T @ X).T
+        else:
+            out[:, touched[start:stop]] = X[srows]
+    return out
