@@ -15,11 +15,10 @@ nominal length L the error is therefore first order in h (the tip deflection
 is low by ``3h/(2L)``, the self-weight deflection by ``2h/L``); against
 ``L - h/2`` it is second order. Both statements are tested.
 
-Three limitations of the Newton solver are recorded as strict expected
-failures (a small load on a fine rod is ignored; a saddle reached in one
-Newton step is not examined; the negative-curvature threshold is scaled by
-the stretching stiffness): each test starts to pass, and so fails the suite,
-once the limitation is removed.
+Three former limitations of the Newton solver are tested as removed: a small
+load on a fine rod is not ignored, a saddle reached in one Newton step is
+examined, and the negative-curvature threshold does not hide the buckling of
+a stiff column just above its critical load.
 """
 
 from __future__ import annotations
@@ -66,18 +65,17 @@ def cantilever_weight(n: int, w: float):
 
 
 def dense_reduced_hessian(rod: ElasticRod, q: np.ndarray, clamp: bool = False) -> np.ndarray:
-    """The free-coordinate Hessian the Newton solver factorises, unpacked from banded storage."""
-    _, _, aux = rod._energy_grad(np.asarray(q, float).ravel())
+    """The free-coordinate Hessian the Newton solver factorises, unpacked from banded storage
+    and converted from the plant's relative units to the caller's (N/m)."""
+    *_, aux = rod._energy_grad(rod._state(q))
     H = rod._hessian(aux, clamp)
     asm = rod._asm
-    if not asm.banded:
-        return H
     nf, bw = asm.nf, asm.bw
     out = np.zeros((nf, nf))
     for j in range(nf):
         for i in range(max(0, j - bw), j + 1):
             out[i, j] = out[j, i] = H[bw + i - j, j]
-    return out
+    return out * rod._eunit / rod._unit**2
 
 
 # --------------------------------------------------------------------------

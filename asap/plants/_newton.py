@@ -1,24 +1,70 @@
 """Shared machinery of the Newton-solved plants: banded assembly and a safeguarded Newton loop.
 
 A plant's energy is a sum over small elements (a triad, an edge, a hinge), each
-touching a few nodes. The free-coordinate Hessian of an open rod is then banded;
-:class:`BandedAssembler` maps element-local Hessian entries into LAPACK's upper
-banded storage (or a dense matrix for a ring), and :func:`newton_minimise`
-runs Newton's method with a backtracking line search, falling back to a
-positive semidefinite (clamped) Hessian where the exact one is indefinite, and
-escaping saddles along the direction of negative curvature.
+touching a few nodes. With the free coordinates in a suitable order the
+free-coordinate Hessian is banded, for an open rod (natural order) and for a
+closed ring alike (the order 0, n-1, 1, n-2, ... keeps ring neighbours within a
+few places of each other). :class:`BandedAssembler` maps element-local Hessian
+entries into LAPACK's upper banded storage, and :func:`newton_minimise` runs
+Newton's method with a backtracking line search, falling back to a positive
+semidefinite (clamped) Hessian where the exact one is indefinite, escaping
+saddles along the direction of negative curvature, and stopping at the
+round-off floor of the gradient when the tolerance asked for lies below it.
+
+The plants solve in coordinates relative to their rest shape: origin at the rest
+centroid, lengths in a unit of the rest shape (:class:`_NewtonPlant`), so a
+rigid shift or a change of units of the whole problem changes nothing but the
+round-off of those relative coordinates.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as la
+from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_points, dofs
+from .._checks import as_count, as_points, as_positive, dofs
 from .asap_rod import ASAPRod
-from .base import _Plant
+from .base import PlantError, _as_flag, _Plant
+
+EPS = float(np.finfo(float).eps)
+
+#: A gradient entry below ``ROUNDOFF * eps * max(diag H) * max|x|`` is round-off: the
+#: nearest floating-point neighbours of the exact minimiser have gradients that large.
+ROUNDOFF = 32.0
+
+#: The line search is non-monotone: a step is accepted if it lowers the energy below the
+#: largest of the last MEMORY iterates' (Grippo, Lampariello and Lucidi), so Newton can
+#: follow the narrow curved valley of a nearly inextensible rod with full steps.
+MEMORY = 8
+
+#: Clamped Newton steps "creep" when an iteration lowers the energy by less than CREEP times
+#: its size while the exact Hessian is indefinite: then negative curvature is used.
+CREEP = 1e-6
+
+#: Constrained positions farther from the rest centroid than ``MAX_REACH`` rest segments
+#: are refused: floating point no longer resolves a segment there to 1e-4 of its length.
+MAX_REACH = 1e-4 / EPS
+
+_pbtrf, _pbtrs = la.get_lapack_funcs(("pbtrf", "pbtrs"), dtype=np.float64)
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """``a . b`` of two vectors without BLAS: a threaded BLAS dot product between other
+    work waits for its threads to wake up, which on a busy machine costs milliseconds."""
+    return float(np.add.reduce(a * b))
+
+
+def ring_order(n: int) -> NDArray[np.int_]:
+    """The nodes of a ring in the order 0, n-1, 1, n-2, 2, ...: ring neighbours stay at most
+    two places apart, so element matrices of a ring assemble into a narrow band."""
+    order = np.empty(n, dtype=int)
+    order[0::2] = np.arange((n + 1) // 2)
+    order[1::2] = n - 1 - np.arange(n // 2)
+    return order
 
 
 class BandedAssembler:
@@ -26,9 +72,10 @@ class BandedAssembler:
 
     ``groups`` is a list of ``(m, k)`` integer arrays of global coordinate
     indices (one row per element). ``red`` maps a global coordinate to its
-    index in the free (reduced) system, or -1 if it is constrained. The
-    result is banded (LAPACK upper storage) when ``banded`` is true, else a
-    dense square matrix.
+    index in the free (reduced) system, or -1 if it is constrained; the
+    caller orders the free coordinates so that elements stay within a narrow
+    band. The result is in LAPACK upper banded storage, ``(bw + 1, nf)``, the
+    diagonal in its last row.
     """
 
     def __init__(
@@ -36,11 +83,10 @@ class BandedAssembler:
         groups: Sequence[np.ndarray],
         red: np.ndarray,
         nf: int,
-        banded: bool,
         cons: np.ndarray | None = None,
     ) -> None:
         self.nf = nf
-        self.banded = banded and nf > 0
+        self.banded = nf > 0
         self._take, self._flat = [], []
         bw = 0
         pairs = []
@@ -55,14 +101,16 @@ class BandedAssembler:
                 bw = max(bw, int((C - R)[mask].max()))
         self.bw = bw
         for R, C, mask in pairs:
-            if self.banded:
-                sel = mask & (C >= R)
-                self._flat.append(((bw - (C - R)) * nf + C)[sel])
-            else:
-                sel = mask
-                self._flat.append((R * nf + C)[sel])
+            sel = mask & (C >= R)
+            self._flat.append(((bw - (C - R)) * nf + C)[sel])
             self._take.append(np.flatnonzero(sel.ravel()))
-        self.size = (bw + 1) * nf if self.banded else nf * nf
+        self.size = (bw + 1) * nf
+        # for rank-one element matrices z z^T: the two factors of each selected entry
+        self._outer = []
+        for d, t in zip(groups, self._take):
+            k = d.shape[1]
+            e, ij = np.divmod(t, k * k)
+            self._outer.append((e * k + ij // k, e * k + ij % k))
         self._flat_all = np.concatenate(self._flat) if self._flat else np.zeros(0, dtype=int)
         # coupling H_fc: free rows, constrained columns (constrained coordinates numbered by `cons`)
         self._ctake, self._cflat = [], []
@@ -76,12 +124,20 @@ class BandedAssembler:
                 self._cflat.append((R * self.nc + C)[sel])
                 self._ctake.append(np.flatnonzero(sel.ravel()))
 
-    def assemble(self, blocks: Sequence[np.ndarray], base: np.ndarray | None = None) -> np.ndarray:
-        """Sum the element blocks (one ``(m, k, k)`` array per group) into the reduced Hessian."""
+    def assemble(self, blocks: Sequence[np.ndarray]) -> np.ndarray:
+        """Sum the element blocks (one ``(m, k, k)`` array per group) into the banded Hessian."""
         vals = np.concatenate([b.ravel().take(t) for b, t in zip(blocks, self._take)])
         H = np.bincount(self._flat_all, weights=vals, minlength=self.size)
-        if base is not None:
-            H += base
+        return H.reshape(-1, self.nf)
+
+    def assemble_outer(self, z: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """``base - sum_e z_e z_e^T`` in banded storage, for one group of rank-one element
+        matrices (``z`` is ``(m, k)``); ``base`` is an assembled banded matrix."""
+        zi, zj = self._outer[0]
+        zf = z.ravel()
+        H = base.ravel() - np.bincount(
+            self._flat_all, weights=zf.take(zi) * zf.take(zj), minlength=self.size
+        )
         return H.reshape(-1, self.nf)
 
     def coupling(self, blocks: Sequence[np.ndarray]) -> np.ndarray:
@@ -92,36 +148,101 @@ class BandedAssembler:
             self.nf, self.nc
         )
 
-    def solve_any(self, H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """Solve with Cholesky, or with a pivoted LU if H is not positive definite."""
-        try:
-            return self.solve(H, rhs)
-        except la.LinAlgError:
-            if self.banded:
-                full = np.zeros((2 * self.bw + 1, self.nf))
-                full[: self.bw + 1] = H
-                for k in range(1, self.bw + 1):  # lower diagonals from the upper ones
-                    full[self.bw + k, : self.nf - k] = H[self.bw - k, k:]
-                return la.solve_banded((self.bw, self.bw), full, rhs, check_finite=False)
-            return la.solve(H, rhs, assume_a="sym", check_finite=False)
+    def factor(self, H: np.ndarray) -> np.ndarray:
+        """Banded Cholesky factor of H; raises ``LinAlgError`` if H is not positive definite."""
+        cf, info = _pbtrf(H, lower=0)
+        if info != 0:
+            raise la.LinAlgError("the Hessian is not positive definite")
+        return cf
+
+    def solve_factored(self, cf: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """Solve with a factor from :meth:`factor` (``rhs`` a vector or a matrix)."""
+        b = rhs[:, None] if rhs.ndim == 1 else rhs
+        x, info = _pbtrs(cf, b, lower=0)
+        if info != 0:  # pragma: no cover - only for malformed arguments
+            raise la.LinAlgError(f"banded Cholesky solve failed (info {info})")
+        return x[:, 0] if rhs.ndim == 1 else x
 
     def solve(self, H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """Cholesky solve; raises ``LinAlgError`` if H is not positive definite."""
-        if self.banded:
-            cf = la.cholesky_banded(H, lower=False, check_finite=False)
-            return la.cho_solve_banded((cf, False), rhs, check_finite=False)
-        cf = la.cho_factor(H, check_finite=False)
-        return la.cho_solve(cf, rhs, check_finite=False)
+        return self.solve_factored(self.factor(H), rhs)
 
-    def lowest_mode(self, H: np.ndarray) -> tuple[float, np.ndarray]:
-        """Lowest eigenvalue and a unit eigenvector, its sign fixed by :func:`fix_sign`."""
-        if self.banded:
-            w, v = la.eig_banded(
-                H, lower=False, select="i", select_range=(0, 0), check_finite=False
-            )
-        else:
-            w, v = la.eigh(H, subset_by_index=(0, 0), check_finite=False)
-        return float(w[0]), fix_sign(v[:, 0])
+    def _general(self, H: np.ndarray) -> np.ndarray:
+        """H in LAPACK general banded storage (both triangles)."""
+        full = np.zeros((2 * self.bw + 1, self.nf))
+        full[: self.bw + 1] = H
+        for k in range(1, self.bw + 1):  # lower diagonals from the upper ones
+            full[self.bw + k, : self.nf - k] = H[self.bw - k, k:]
+        return full
+
+    def solve_any(self, H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """Solve with Cholesky, or with a pivoted banded LU if H is not positive definite."""
+        try:
+            return self.solve(H, rhs)
+        except la.LinAlgError:
+            return la.solve_banded((self.bw, self.bw), self._general(H), rhs, check_finite=False)
+
+    def matvec(self, H: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``H v`` for H in upper banded storage."""
+        bw = self.bw
+        y = H[bw] * v
+        for k in range(1, bw + 1):
+            d = H[bw - k, k:]  # entries (i, i + k)
+            y[:-k] += d * v[k:]
+            y[k:] += d * v[:-k]
+        return y
+
+    def _shifted_factor(self, H: np.ndarray, sigma: float) -> np.ndarray | None:
+        """Cholesky factor of ``H - sigma I``, or None if it is not positive definite."""
+        Hs = H.copy()
+        Hs[self.bw] -= sigma
+        cf, info = _pbtrf(Hs, lower=0, overwrite_ab=1)
+        return cf if info == 0 else None
+
+    def negative_mode(self, H: np.ndarray, below: float) -> tuple[float, np.ndarray] | None:
+        """The lowest eigenvalue of H and a direction of that curvature, if the eigenvalue is
+        below ``below`` (< 0); else None.
+
+        O(nf) time and memory (LAPACK's banded eigensolvers allocate a dense
+        nf x nf work array): whether ``H - sigma I`` has a Cholesky factor
+        tells whether sigma lies below the lowest eigenvalue, so bisection
+        (geometric in ``|sigma|``) brackets it to a relative 1e-12. The vector
+        is then 30 steps of inverse iteration with ``H - sigma I``, ``sigma``
+        1e-3 below the eigenvalue, from a fixed start vector, signed by
+        :func:`fix_sign`: a continuous function of H, so that where the lowest
+        eigenvalues nearly coincide (a rod compressed far beyond buckling) the
+        direction is a fixed mixture of their modes instead of whichever one
+        round-off favours. The returned value is its Rayleigh quotient.
+        """
+        if self._shifted_factor(H, below) is not None:
+            return None
+        bw = self.bw
+        off = np.zeros(self.nf)
+        for k in range(1, bw + 1):
+            d = np.abs(H[bw - k, k:])
+            off[:-k] += d
+            off[k:] += d
+        lo = min(float((H[bw] - off).min()), below)  # Gershgorin: H - lo I is positive definite
+        lo -= max(1e-3 * abs(lo), abs(below))
+        while self._shifted_factor(H, lo) is None:  # round-off at the Gershgorin bound
+            lo *= 2.0
+        hi = below  # H - hi I is not positive definite
+        while lo / hi > 1.0 + 1e-12:
+            mid = -np.sqrt(lo * hi)
+            if not lo < mid < hi:
+                break
+            if self._shifted_factor(H, mid) is None:
+                hi = mid
+            else:
+                lo = mid
+        cf = self._shifted_factor(H, lo * (1.0 + 1e-3))
+        if cf is None:  # pragma: no cover - lo was tested positive definite above
+            cf = self._shifted_factor(H, lo)
+        v = np.random.default_rng(0).standard_normal(self.nf)
+        for _ in range(30):
+            v = self.solve_factored(cf, v)
+            v /= np.sqrt(dot(v, v))
+        return dot(v, self.matvec(H, v)), fix_sign(v)
 
 
 def fix_sign(v: np.ndarray, tie: float = 1e-6) -> np.ndarray:
@@ -139,6 +260,17 @@ def fix_sign(v: np.ndarray, tie: float = 1e-6) -> np.ndarray:
     return v if v[k] >= 0 else -v
 
 
+class NewtonResult(NamedTuple):
+    """What :func:`newton_minimise` returns."""
+
+    x: np.ndarray  #: the minimiser found (the best iterate if not converged)
+    iterations: int  #: Newton iterations, over all saddle escapes
+    converged: bool  #: the gradient reached the tolerance or its round-off floor
+    escaped: bool  #: a saddle was left along a direction of negative curvature
+    gradient: float  #: largest free gradient entry at ``x``
+    tolerance: float  #: the tolerance in force at the end: max(tol, round-off floor)
+
+
 def newton_minimise(
     x: np.ndarray,
     free: np.ndarray,
@@ -148,175 +280,367 @@ def newton_minimise(
     *,
     tol: float,
     max_iter: int,
-    energy_scale: float,
     step_scale: float,
     curvature_scale: float = 1.0,
     escapes: int = 3,
-):
+) -> NewtonResult:
     """Minimise an energy over the coordinates ``free`` of ``x`` from the start ``x``.
 
-    ``energy_grad(x) -> (E, g, aux)`` and ``hessian(aux, clamp) -> H`` (the
-    reduced Hessian; ``clamp=True`` asks for a positive semidefinite
-    approximation). Newton steps with Armijo backtracking until
-    ``max |g_free| <= tol``; a step that is not a descent direction is
-    replaced by the gradient. Energy differences below round-off
-    (``1e-12 * energy_scale``) cannot rank steps, so there the full Newton step
-    is taken. At a stationary point with negative curvature (a saddle, e.g. a
-    rod compressed exactly along its axis) the iterate moves along the lowest
-    eigenvector by up to ``step_scale`` and Newton resumes, at most
-    ``escapes`` times (eigenvalues above ``-1e-9 * curvature_scale``, the
-    Hessian's typical size, count as zero). Returns ``(x, iterations, converged, escaped)``.
+    ``energy_grad(x) -> (E, noise, g, aux)``: the energy, an estimate of the
+    round-off in it, the gradient and what ``hessian(aux, clamp) -> H`` (the
+    banded reduced Hessian; ``clamp=True`` asks for a positive semidefinite
+    approximation) needs. A non-finite energy marks a point outside the
+    energy's domain; the start must be inside it.
+
+    Newton steps with a non-monotone Armijo backtracking (the energy must fall
+    below the largest of the last :data:`MEMORY` iterates'); a step that is not
+    a descent direction is replaced by the gradient, and a predicted decrease
+    below the energy's round-off is taken in full (the energy cannot rank it).
+    Where the exact Hessian is indefinite the clamped one gives the step. The
+    iteration stops, converged, when ``max |g_free|`` is at most ``tol`` or at
+    most its round-off floor ``ROUNDOFF * eps * max(diag H) * max(|x|, 1)``
+    (the gradient at the floating-point neighbours of the exact minimiser), or
+    after a full step of the positive definite exact Hessian smaller than
+    ``ROUNDOFF * eps * max(|x|, 1)`` (it moves nothing but round-off). It
+    stops unconverged after ``max_iter`` iterations (per escape) or when the
+    line search fails, and then returns the iterate with the smallest gradient.
+
+    Negative curvature is used in two places; eigenvalues above
+    ``-1e-9 * curvature_scale`` (the Hessian's typical size) count as zero.
+    At a stationary point with negative curvature (a saddle, e.g. a rod
+    compressed exactly along its axis) the iterate moves along the lowest
+    eigenvector of the Hessian, by up to ``step_scale``, and Newton resumes,
+    at most ``escapes`` times. And where the exact Hessian is indefinite and
+    the last step lowered the energy by less than :data:`CREEP` times its
+    size (near a saddle the clamped steps only creep), a step along that
+    eigenvector replaces the Newton step if its quadratic model promises a
+    larger decrease. The side is the one the gradient descends to, or, where
+    the gradient along the mode is round-off, the one :func:`fix_sign` picks.
+
+    Returns
+    -------
+    NewtonResult
     """
-    total, escaped, converged = 0, False, False
-    for _ in range(escapes + 1):
-        E, g, aux = energy_grad(x)
-        it = 0
-        last_exact, last_step = False, np.inf
-        converged = False
-        while it < max_iter:
-            gf = g[free]
-            # at least one Newton step: a gradient below tol at the start may just be a small load
-            if not gf.size or (it > 0 and np.abs(gf).max() <= tol):
-                converged = True
-                break
-            it += 1
-            step = None
-            exact = False
-            for clamp in (False, True):
-                try:
-                    step = -assembler.solve(hessian(aux, clamp), gf)
-                    exact = not clamp
-                    break
-                except la.LinAlgError:
-                    pass
-            if step is None:
-                step = -gf
-            slope = float(gf @ step)
-            if slope >= 0:
-                step, slope = -gf, -float(gf @ gf)
-            noise = -slope <= 1e-12 * energy_scale
-            t = 1.0
-            while True:
-                xt = x.copy()
-                xt[free] += t * step
-                Et, gt, auxt = energy_grad(xt)
-                if noise or Et <= E + 1e-4 * t * slope or t < 1e-10:
-                    break
-                t *= 0.5
-            if t < 1e-10 and Et > E:
-                converged = np.abs(gf).max() <= 1e3 * tol
-                break
-            x, E, g, aux = xt, Et, gt, auxt
-            last_exact, last_step = exact and t == 1.0, float(np.abs(step).max())
-        total += it
-        if not (converged and free.size):
-            break
-        if last_exact and last_step <= 1e-3 * step_scale:
-            break  # a tiny full step of the exact, positive definite Hessian: a minimum
-        H = hessian(aux, False)
-        try:  # a stable equilibrium has a positive definite Hessian
-            assembler.solve(H, np.zeros(free.size))
-            break
-        except la.LinAlgError:
-            pass
-        lam, v = assembler.lowest_mode(H)
-        if lam >= -1e-9 * curvature_scale:
-            break
-        moved = False
+    total, escaped, left = 0, False, escapes
+    scale = 0.0  # largest diagonal entry of the last Hessian assembled
+
+    def along_mode(H, E, g, limit, newton_gain=None):
+        """A point of lower energy along the lowest eigenvector of H (negative curvature),
+        by up to ``step_scale``; None if there is none, or if the quadratic model along it
+        promises no more than ``newton_gain``. Returns ``(x, energy_grad(x))``."""
+        mode = assembler.negative_mode(H, -1e-9 * curvature_scale)
+        if mode is None:
+            return None
+        lam, v = mode
+        along = dot(g[free], v)
+        if abs(along) > limit * np.sqrt(free.size) and along > 0:
+            v, along = -v, -along  # the side the gradient descends to (unless round-off)
+        if newton_gain is not None and -along * step_scale - 0.5 * lam * step_scale**2 <= (
+            newton_gain
+        ):
+            return None
         for t in step_scale * 0.5 ** np.arange(30):
             xt = x.copy()
             xt[free] += t * v
-            if energy_grad(xt)[0] < E:
-                x, moved, escaped = xt, True, True
+            out = energy_grad(xt)
+            if out[0] < E:
+                return xt, out
+        return None
+
+    E, noise, g, aux = energy_grad(x)
+    while True:  # one Newton phase per escape
+        recent = [E]  # energies of the last MEMORY iterates (non-monotone line search)
+        it = 0
+        last_exact, last_step = False, np.inf
+        best: tuple | None = None
+        converged = False
+        gain = np.inf  # energy decrease of the last step
+        while True:
+            gf = g[free]
+            if not gf.size:
+                return NewtonResult(x, total, True, escaped, 0.0, tol)
+            gn = float(np.abs(gf).max())
+            reach = max(float(np.abs(x).max()), 1.0)
+            limit = max(tol, ROUNDOFF * EPS * scale * reach)
+            # at least one Newton step: a gradient below tol at the start may just be a small load
+            if it > 0 and (gn <= limit or (last_exact and last_step <= ROUNDOFF * EPS * reach)):
+                converged = True
                 break
-        if not moved:
+            if best is None or gn < best[0]:
+                best = (gn, x, E, g, aux)
+            if it >= max_iter:
+                break
+            it += 1
+            total += 1
+            H = hessian(aux, False)
+            scale = float(H[-1].max())
+            exact, cf = False, None
+            try:
+                cf, exact = assembler.factor(H), True
+            except la.LinAlgError:
+                try:
+                    cf = assembler.factor(hessian(aux, True))
+                except la.LinAlgError:
+                    pass
+            step = -gf if cf is None else -assembler.solve_factored(cf, gf)
+            if not exact and it > max_iter // 2 and gain <= CREEP * abs(E) + noise:
+                # the clamped steps creep (near a saddle): compare them with a step along
+                # the direction of negative curvature and take the better one
+                out = along_mode(H, E, g, limit, -0.5 * dot(gf, step))
+                if out is not None:
+                    x, (E, noise, g, aux) = out
+                    recent = (recent + [E])[-MEMORY:]
+                    escaped, last_exact, last_step = True, False, np.inf
+                    continue
+            slope = dot(gf, step)
+            if not slope < 0:  # not a descent direction (or not finite)
+                step, slope, exact = -gf, -dot(gf, gf), False
+            full = -slope <= noise  # the energy cannot rank a step this small
+            ref = max(recent)
+            t, accepted = 1.0, False
+            while t >= 1e-10:
+                xt = x.copy()
+                xt[free] += t * step
+                Et, nt, gt, auxt = energy_grad(xt)
+                if np.isfinite(Et) and (full or Et <= ref + 1e-4 * t * slope):
+                    accepted = True
+                    break
+                t *= 0.5
+            if not accepted:
+                break
+            gain = E - Et  # the energy the step gained
+            x, E, noise, g, aux = xt, Et, nt, gt, auxt
+            recent = (recent + [E])[-MEMORY:]
+            last_exact, last_step = exact and t == 1.0, float(np.abs(step).max())
+        if not converged:
+            if best is not None and best[0] < gn:
+                gn, x, E, g, aux = best
+            return NewtonResult(x, total, False, escaped, gn, limit)
+        if last_exact and last_step <= 1e-3 * step_scale:
+            break  # a short full step of the exact, positive definite Hessian: a minimum
+        H = hessian(aux, False)
+        try:  # a stable equilibrium has a positive definite Hessian
+            assembler.factor(H)
             break
-    return x, total, converged, escaped
+        except la.LinAlgError:
+            pass
+        if not left:
+            break
+        out = along_mode(H, E, g, limit)
+        if out is None:
+            break
+        x, (E, noise, g, aux) = out
+        left, escaped = left - 1, True
+    return NewtonResult(x, total, True, escaped, gn, limit)
 
 
 class _NewtonPlant(_Plant):
     """A plant whose equilibrium minimises a sum of element energies by Newton's method.
 
-    Subclasses set up ``self._groups`` (element coordinate arrays) and
-    implement ``_energy_grad(x) -> (E, g, aux)`` and
-    ``_blocks(aux, clamp) -> [element Hessians per group]``; then call
-    :meth:`_setup_newton`.
+    Subclasses implement, in the plant's relative coordinates
+    ``x = (q - origin) / unit`` (origin the rest centroid, unit a length of
+    the rest shape), ``_energy_grad(x) -> (E, noise, g, aux)`` and
+    ``_blocks(aux, clamp) -> [element Hessians per group]``, and call
+    :meth:`_setup_newton`. Energies and gradients are reported in the
+    caller's units (:meth:`energy`, :meth:`gradient`, ``tol``).
     """
 
     def _setup_newton(
         self,
         groups,
+        *,
+        origin: np.ndarray,
+        unit: float,
+        energy_unit: float,
         tol: float,
         max_iter: int,
-        energy_scale: float,
         step_scale: float,
         curvature_scale: float,
+        strict: bool,
     ) -> None:
         n = self.n
-        fdof = dofs(self.free)
+        free = self.free
+        if self.closed:  # ring order: neighbours stay close, the Hessian stays banded
+            rank = np.empty(n, dtype=int)
+            rank[ring_order(n)] = np.arange(n)
+            free = free[np.argsort(rank[free], kind="stable")]
+        fdof = dofs(free)
         self._fdof = fdof
         red = np.full(2 * n, -1)
         red[fdof] = np.arange(fdof.size)
         cdof = dofs(self.constrained)
         cons = np.full(2 * n, -1)
         cons[cdof] = np.arange(cdof.size)
-        self._asm = BandedAssembler(groups, red, fdof.size, banded=not self.closed, cons=cons)
+        self._asm = BandedAssembler(groups, red, fdof.size, cons=cons)
         self._asap = ASAPRod(self.rest, self.constrained, self.closed)
-        self.tol, self.max_iter = float(tol), int(max_iter)
-        self._escale, self._sscale, self._cscale = (
-            float(energy_scale),
-            float(step_scale),
-            float(curvature_scale),
-        )
+        self._origin = np.asarray(origin, dtype=float)
+        self._unit = float(unit)
+        self._gunit = float(energy_unit) / self._unit  # gradient: energy per length
+        self._eunit = float(energy_unit)
+        self._tol = float(tol)
+        self.tol = self._tol * self._gunit  # in the caller's units
+        self.max_iter = int(max_iter)
+        self.strict = bool(strict)
+        self._sscale, self._cscale = float(step_scale), float(curvature_scale)
+        seg = np.diff(self.rest, axis=0, append=self.rest[:1] if self.closed else self.rest[-1:])
+        seg = seg[: len(seg) if self.closed else -1]
+        self._reach = MAX_REACH * float(np.hypot(seg[:, 0], seg[:, 1]).min()) / self._unit
         self.iterations, self.converged, self.buckled = 0, True, False
+        self._energy_offset = 0.0  # energy in the caller's frame minus energy in the plant's
+
+    @staticmethod
+    def _newton_options(tol: object, max_iter: object, strict: object) -> tuple[float, int, bool]:
+        """Validated ``tol``, ``max_iter`` and ``strict`` of a Newton plant's constructor."""
+        return (
+            as_positive(tol, "tol"),
+            as_count(max_iter, "max_iter", minimum=1),
+            _as_flag(strict, "strict"),
+        )
+
+    # -- coordinates ----------------------------------------------------------------
+    def _local(self, q: np.ndarray) -> np.ndarray:
+        return (np.asarray(q, dtype=float) - self._origin) / self._unit
+
+    def _global(self, x: np.ndarray) -> np.ndarray:
+        return x * self._unit + self._origin
 
     def _hessian(self, aux, clamp: bool) -> np.ndarray:
         return self._asm.assemble(self._blocks(aux, clamp))
 
     def _state(self, q=None) -> np.ndarray:
-        return (self._shape if q is None else as_points(q, "shape q", n=self.n)).ravel()
+        return self._local(self._shape if q is None else as_points(q, "shape q", n=self.n)).ravel()
 
-    def energy(self, q=None) -> float:
-        """The plant's energy at ``q`` (default: the current shape)."""
-        return float(self._energy_grad(self._state(q))[0])
+    def energy(self, q: ArrayLike | None = None) -> float:
+        """The plant's energy at ``q`` (default: the current shape), in the caller's units.
 
-    def gradient(self, q=None) -> np.ndarray:
-        """Gradient ``(n, 2)`` of :meth:`energy` (minus the net nodal forces)."""
-        return self._energy_grad(self._state(q))[1].reshape(-1, 2)
+        Parameters
+        ----------
+        q : array_like, optional
+            ``(n, 2)`` shape.
 
-    def equilibrium(self, constrained_positions) -> np.ndarray:
+        Returns
+        -------
+        float
+            The energy.
+
+        Raises
+        ------
+        ValueError
+            If ``q`` is not a finite ``(n, 2)`` array.
+        """
+        return float(self._energy_grad(self._state(q))[0]) * self._eunit + self._energy_offset
+
+    def gradient(self, q: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Gradient ``(n, 2)`` of :meth:`energy` (minus the net nodal forces).
+
+        Parameters
+        ----------
+        q : array_like, optional
+            ``(n, 2)`` shape (default: the current shape).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, 2)`` gradient, in energy per length.
+
+        Raises
+        ------
+        ValueError
+            If ``q`` is not a finite ``(n, 2)`` array.
+        """
+        return self._energy_grad(self._state(q))[2].reshape(-1, 2) * self._gunit
+
+    def equilibrium(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:
         """Full ``(n, 2)`` equilibrium with the constrained nodes at the given positions.
 
         Warm-started from the previous shape moved by the linear ASAP response
-        to the new constrained positions; Newton iterations stop when the
-        largest free-coordinate gradient entry is below ``tol``. If the point
-        reached is a saddle (e.g. a straight rod compressed exactly along its
-        axis, in equilibrium but unstable), the solver steps along the
-        direction of negative curvature and continues, so the rod buckles as
-        a real one would. ``iterations``, ``converged`` and ``buckled`` record
-        the last solve.
+        (eq. (9) applied to the motion of the constrained nodes); Newton
+        iterations stop when the largest free-coordinate gradient entry is
+        below ``tol`` or below its round-off floor (see
+        :func:`newton_minimise`). If the point reached is a saddle (e.g. a
+        straight rod compressed exactly along its axis, in equilibrium but
+        unstable), the solver steps along the direction of negative curvature
+        and continues, so the rod buckles as a real one would. ``iterations``,
+        ``converged`` and ``buckled`` record the last solve.
+
+        Parameters
+        ----------
+        constrained_positions : array_like
+            ``(len(constrained), 2)`` positions of the constrained nodes, in
+            the order of ``constrained``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, 2)`` equilibrium (also the plant's new :attr:`shape`).
+
+        Raises
+        ------
+        ValueError
+            If the positions are malformed or not finite, or so far from the
+            rest shape (more than ``MAX_REACH`` rest segments) that floating
+            point cannot resolve the rod there, or the energy is not finite
+            at any start the solver can build.
+        PlantError
+            If Newton's method does not converge within ``max_iter``
+            iterations (only with ``strict=True``, the default; with
+            ``strict=False`` the best finite iterate is returned and
+            ``converged`` is False). The plant's shape is then left as it was.
         """
-        p = self._positions(constrained_positions)
-        prev = self._shape
-        guess = self._asap._settle(p - prev[self.constrained]) + prev
-        guess[self.constrained] = p
-        x, it, ok, esc = newton_minimise(
-            guess.ravel().copy(),
+        held = self._positions(constrained_positions)
+        p = self._local(held)
+        far = float(np.abs(p).max())
+        if far > self._reach:
+            raise ValueError(
+                f"constrained_positions are up to {far * self._unit:.3g} from the rest shape's "
+                f"centroid, more than {MAX_REACH:.1e} rest segments: floating point cannot "
+                "resolve the rod's segments that far away. Express the rest shape and the "
+                "positions in a frame near the rod"
+            )
+        prev = self._local(self._shape)
+        c = self.constrained
+        guess = self._asap._map_motion(p - prev[c]) + prev
+        guess[c] = p
+        x0 = guess.ravel()
+        if not np.isfinite(self._energy_grad(x0)[0]):
+            # the linear prediction left the energy's domain (e.g. it collapsed an edge to
+            # a point): start from the previous shape with the constrained nodes moved
+            x0 = prev.copy()
+            x0[c] = p
+            x0 = x0.ravel()
+            if not np.isfinite(self._energy_grad(x0)[0]):
+                raise ValueError(
+                    "constrained_positions: the plant's energy is not finite with the "
+                    "constrained nodes there (an edge of zero length or an overflow); "
+                    "move them closer to where the rod can reach"
+                )
+        res = newton_minimise(
+            x0.copy(),
             self._fdof,
             self._energy_grad,
             self._hessian,
             self._asm,
-            tol=self.tol,
+            tol=self._tol,
             max_iter=self.max_iter,
-            energy_scale=self._escale,
             step_scale=self._sscale,
             curvature_scale=self._cscale,
         )
-        self.iterations, self.converged, self.buckled = it, ok, esc
-        self._shape = x.reshape(-1, 2)
-        return self._shape.copy()
+        self.iterations, self.converged, self.buckled = res.iterations, res.converged, res.escaped
+        if not res.converged and self.strict:
+            raise PlantError(
+                f"{type(self).__name__}: Newton's method did not reach the equilibrium in "
+                f"{res.iterations} iterations (max_iter = {self.max_iter}): the largest free "
+                f"gradient entry is {res.gradient * self._gunit:.3g}, the tolerance "
+                f"{res.tolerance * self._gunit:.3g}. Raise max_iter or tol, move the "
+                "constrained nodes in smaller steps, or build the plant with strict=False "
+                "to get the unconverged shape"
+            )
+        q = self._global(res.x.reshape(-1, 2))
+        q[c] = held  # exactly where they were put, not through the relative coordinates
+        self._shape = q
+        return q.copy()
 
-    def equilibrium_jacobian(self) -> np.ndarray:
+    def equilibrium_jacobian(self) -> NDArray[np.float64]:
         """Derivative of the equilibrium shape with respect to the constrained positions, ``(2n, 2n_c)``.
 
         By implicit differentiation of ``grad_f E(q) = 0`` at the current
@@ -324,8 +648,20 @@ class _NewtonPlant(_Plant):
         constrained nodes are the identity). Columns follow ``constrained``
         (x then y of each node). This is the plant's own servo Jacobian, the
         counterpart of eq. (9) for the plant's energy at its current shape.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(2n, 2 len(constrained))`` Jacobian (unit-free).
+
+        Raises
+        ------
+        PlantError
+            If the energy is not finite at the current shape.
         """
-        _, _, aux = self._energy_grad(self._shape.ravel())
+        E, _, _, aux = self._energy_grad(self._state())
+        if not np.isfinite(E):
+            raise PlantError("the plant's energy is not finite at its current shape")
         blocks = self._blocks(aux, False)
         Hff = self._asm.assemble(blocks)
         Hfc = self._asm.coupling(blocks)

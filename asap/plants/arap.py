@@ -9,7 +9,7 @@ from numpy.typing import ArrayLike
 
 from ..geometry import S, triads
 from ..rig import Rig
-from ._newton import _NewtonPlant
+from ._newton import EPS, _NewtonPlant
 
 __all__ = ["ARAPRod"]
 
@@ -27,12 +27,44 @@ class ARAPRod(_NewtonPlant):
 
     :meth:`equilibrium` runs Newton's method with a backtracking line
     search on the free nodes (see :class:`_NewtonPlant`). The Hessian is
-    banded for an open rod and factorised by banded Cholesky. Along z_k a
-    compressed triad (s_k < 1) has negative curvature ``1 - 1/s_k``; where
-    the Hessian is not positive definite (buckling) the step uses the
-    per-triad projection onto the nearest positive semidefinite Hessian
-    (curvature clamped at 0), still a descent direction. ``tol`` is relative
-    to the triads' rest size.
+    banded (a ring's free nodes are taken in the order 0, n-1, 1, n-2, ...)
+    and factorised by banded Cholesky; the constant part ``sum_k L_k`` is
+    assembled once. Along z_k a compressed triad (s_k < 1) has negative
+    curvature ``1 - 1/s_k``; where the Hessian is not positive definite
+    (buckling) the step uses the per-triad projection onto the nearest
+    positive semidefinite Hessian (curvature clamped at 0), still a descent
+    direction.
+
+    The solve is free of units and of where the rod lies: it runs in
+    coordinates about the rest centroid in units of the triads' RMS rest size,
+    and evaluates each triad from its two edges; the energy is the sum of the
+    squared triad residuals ``1/2 sum_k |L_k q - R_k L_k c|^2`` (the form above
+    without its cancellation).
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape.
+    constrained : sequence of int or Rig
+        Held and anchored nodes (or a rig: its ``constrained`` nodes).
+    closed : bool, optional
+        A closed ring.
+    tol : float, optional
+        Gradient tolerance relative to the triads' RMS rest size; the plant's
+        ``tol`` attribute is in the caller's units. Below the round-off floor
+        of the gradient the solver stops at that floor.
+    max_iter : int, optional
+        Newton iterations per solve (per saddle escape), at least 1.
+    strict : bool, optional
+        Raise :class:`asap.PlantError` when a solve does not converge (default);
+        with False, return the best finite shape with ``converged = False``.
+
+    Raises
+    ------
+    ValueError
+        If the rest shape or the constrained nodes are invalid (they must pin
+        the rod), ``tol`` is not a positive finite number, ``max_iter`` not an
+        integer >= 1, or ``closed`` / ``strict`` not a bool.
     """
 
     def __init__(
@@ -42,41 +74,79 @@ class ARAPRod(_NewtonPlant):
         closed: bool = False,
         tol: float = 1e-10,
         max_iter: int = 100,
+        strict: bool = True,
     ) -> None:
         super().__init__(rest, constrained, closed)
-        c, n = self.rest, self.n
-        tri = triads(n, closed)
-        cb = c[tri] - c[tri].mean(axis=1, keepdims=True)  # (m, 3, 2)
+        tol, max_iter, strict = self._newton_options(tol, max_iter, strict)
+        n = self.n
+        tri = triads(n, self.closed)
         m = len(tri)
-        self._u = cb.reshape(m, 6)  # L_k c
-        self._w = (cb @ S.T).reshape(m, 6)  # T L_k c
+        d = np.stack([2 * tri, 2 * tri + 1], axis=2).reshape(m, 6)  # coordinates of each triad
+        origin = self.rest.mean(axis=0)
+        rel = (self.rest - origin).ravel()
+        size = float(np.sqrt(np.mean(np.sum(_centred(rel.take(d)) ** 2, axis=1))))
+        cb = _centred((rel / size).take(d))  # L_k c in units of the triads' RMS size
+        self._u = cb  # L_k c
+        self._w = (cb.reshape(m, 3, 2) @ S.T).reshape(m, 6)  # T L_k c
         self._cc = np.einsum("mi,mi->m", self._u, self._u)
-        self._const = 0.5 * float(self._cc.sum())
-        self._d = np.stack([2 * tri, 2 * tri + 1], axis=2).reshape(
-            m, 6
-        )  # coordinates of each triad
+        self._d = d
         self._P = np.kron(np.eye(3) - 1.0 / 3.0, np.eye(2))  # the 6x6 block of L_k
-        size = float(np.sqrt(self._cc.mean()))
-        self._setup_newton([self._d], float(tol) * size, max_iter, self._const, size, 1.0)
+        self._setup_newton(
+            [self._d],
+            origin=origin,
+            unit=size,
+            energy_unit=size**2,
+            tol=tol,
+            max_iter=max_iter,
+            step_scale=1.0,
+            curvature_scale=1.0,
+            strict=strict,
+        )
+        self._HL = self._asm.assemble([np.broadcast_to(self._P, (m, 6, 6))])
 
     def _energy_grad(self, x: np.ndarray):
-        loc = x.take(self._d)  # (m, 6)
-        a = (self._u * loc).sum(axis=1)
-        b = (self._w * loc).sum(axis=1)
+        lq = _centred(x.take(self._d))  # L_k q, from the triads' edges
+        a = np.einsum("mi,mi->m", self._u, lq)
+        b = np.einsum("mi,mi->m", self._w, lq)
         nv = np.hypot(a, b)
-        lq = loc @ self._P  # L_k q (P is symmetric)
-        safe = np.where(nv > 0, nv, 1.0)
-        ca, cb_ = np.where(nv > 0, a / safe, 1.0), np.where(nv > 0, b / safe, 0.0)
-        gloc = lq - ca[:, None] * self._u - cb_[:, None] * self._w
-        E = 0.5 * float(np.sum(lq * lq)) + self._const - float(nv.sum())
-        g = np.bincount(self._d.ravel(), weights=gloc.ravel(), minlength=2 * self.n)
-        return E, g, (nv, ca, cb_)
+        pos = nv > 0
+        safe = np.where(pos, nv, 1.0)
+        ca, cb_ = np.where(pos, a / safe, 1.0), np.where(pos, b / safe, 0.0)
+        r = lq - ca[:, None] * self._u - cb_[:, None] * self._w  # L_k q - R_k L_k c
+        rr = float(np.add.reduce((r * r).ravel()))  # no BLAS (see _newton.dot)
+        ll = float(np.add.reduce((lq * lq).ravel()))
+        E = 0.5 * rr  # 1/2 sum_k |L_k q - R_k L_k c|^2: no cancellation
+        noise = 8.0 * EPS * (E + np.sqrt(rr * ll))
+        g = np.bincount(self._d.ravel(), weights=r.ravel(), minlength=x.size)
+        return E, noise, g, (nv, ca, cb_)
 
-    def _blocks(self, aux, clamp: bool):
+    def _zb(self, aux, clamp: bool) -> np.ndarray:
+        """``z_k / sqrt|v_k|`` (the triad's rank-one Hessian term is ``-zb zb^T``); clamped,
+        the curvature along z_k is kept >= 0."""
         nv, ca, cb_ = aux
         z = -cb_[:, None] * self._u + ca[:, None] * self._w  # G_k^T S v/|v|
         beta = 1.0 / np.where(nv > 0, nv, np.inf)
         if clamp:
             beta = np.minimum(beta, 1.0 / self._cc)
-        zb = z * np.sqrt(beta)[:, None]
+        return z * np.sqrt(beta)[:, None]
+
+    def _blocks(self, aux, clamp: bool):
+        zb = self._zb(aux, clamp)
         return [self._P[None] - zb[:, :, None] * zb[:, None, :]]
+
+    def _hessian(self, aux, clamp: bool) -> np.ndarray:
+        # sum_k L_k is constant: assembled once; only the rank-one terms change
+        return self._asm.assemble_outer(self._zb(aux, clamp), self._HL)
+
+
+def _centred(loc: np.ndarray) -> np.ndarray:
+    """Triad coordinates ``(m, 6)`` about each triad's centroid, ``L_k q``.
+
+    Computed from the two edges of the triad, so the result is accurate relative
+    to the triad's size wherever the rod lies (subtracting the centroid would
+    leave round-off of the size of the coordinates themselves).
+    """
+    p = loc.reshape(-1, 3, 2)
+    ea = p[:, 1] - p[:, 0]
+    eb = p[:, 2] - p[:, 1]
+    return np.stack([-(2.0 * ea + eb), ea - eb, ea + 2.0 * eb], axis=1).reshape(-1, 6) / 3.0

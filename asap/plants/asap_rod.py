@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..jacobian import servo_jacobian
 from ..model import ASAPModel
 from ..rig import Rig
-from .base import _Plant
+from .base import PlantError, _Plant
 
 __all__ = ["ASAPRod"]
 
@@ -55,15 +55,37 @@ class ASAPRod(_Plant):
         -------
         numpy.ndarray
             ``(n, 2)`` shape (also stored as :attr:`shape`).
+
+        Raises
+        ------
+        ValueError
+            If the positions are malformed or not finite.
+        PlantError
+            If the equilibrium overflows the floating-point range.
         """
         p = self._positions(constrained_positions)
         return self._settle(p)
 
-    def _settle(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        q = np.empty_like(self.rest)
+    def _map_motion(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The ``(n, 2)`` ASAP equilibrium for constrained positions ``p`` (no state change).
+
+        The map is linear and unit-free, so it also carries a motion of the
+        constrained nodes to the motion of the whole rod (the plants' warm start).
+        """
+        q = np.empty((self.n, 2))
         q[self.constrained] = p
         if self._map is not None:
-            q[self.free] = (self._map @ p.ravel()).reshape(-1, 2)
+            with np.errstate(over="ignore", invalid="ignore"):  # checked by the caller
+                q[self.free] = (self._map @ p.ravel()).reshape(-1, 2)
+        return q
+
+    def _settle(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        q = self._map_motion(p)
+        if not np.all(np.isfinite(q)):
+            raise PlantError(
+                "ASAPRod: the equilibrium overflows (positions beyond the floating-point "
+                "range); constrained_positions are too large"
+            )
         self._shape = q
         return q.copy()
 

@@ -23,7 +23,20 @@ __all__ = ["Plant", "PlantError", "fd_equilibrium_jacobian"]
 
 
 class PlantError(RuntimeError):
-    """A plant could not find the equilibrium it was asked for (no finite, converged shape)."""
+    """A plant could not find the equilibrium it was asked for (no finite, converged shape).
+
+    Raised by a strict plant (the default) whose solver stops short of its
+    tolerance; a plant built with ``strict=False`` returns its best finite
+    shape instead and reports ``converged = False``. Impossible constraints or
+    parameters raise ``ValueError`` instead.
+    """
+
+
+def _as_flag(x: object, name: str) -> bool:
+    """``x`` as a bool; anything but a bool (or numpy bool) is refused with a ValueError."""
+    if not isinstance(x, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {x!r}")
+    return bool(x)
 
 
 @runtime_checkable
@@ -67,6 +80,7 @@ class _Plant:
     def __init__(
         self, rest: ArrayLike, constrained: Sequence[int] | Rig, closed: bool = False
     ) -> None:
+        closed = _as_flag(closed, "closed")
         if isinstance(constrained, Rig):
             if closed and not constrained.closed:
                 raise ValueError("closed=True but the rig is open: build the rig with closed=True")

@@ -24,12 +24,18 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._checks import as_points
+from .._checks import as_finite_number, as_points, as_positive
 from ..geometry import S
 from ..rig import Rig
-from ._newton import _NewtonPlant
+from ._newton import EPS, _NewtonPlant
 
-__all__ = ["ElasticRod"]
+__all__ = ["MAX_STIFFNESS_RATIO", "ElasticRod"]
+
+
+#: Largest accepted ratio of the stretching to the bending stiffness of one segment,
+#: ``EA h^2 / EI`` (and smallest, its inverse): beyond it the weaker of the two is lost in
+#: the round-off of the stronger one and the equilibrium is not determined.
+MAX_STIFFNESS_RATIO = 1e12
 
 
 class ElasticRod(_NewtonPlant):
@@ -37,14 +43,48 @@ class ElasticRod(_NewtonPlant):
 
     ``constrained`` nodes are held (gripped or anchored); a clamp is two
     adjacent constrained nodes (it fixes the tangent, as a gripper holding
-    two nodes does in law (13)). ``EA`` and ``EI`` are the stretching and
-    bending stiffnesses; ``weight`` the weight per unit length (N/m) acting
-    along ``-y``; ``forces`` an optional ``(n, 2)`` array of constant external
-    nodal forces. :meth:`equilibrium` is Newton's method on the free nodes
-    with the analytic gradient and banded Hessian, a line search, a positive
-    semidefinite fallback where the Hessian is indefinite and a saddle escape
-    (buckling), warm-started from the previous shape moved by the linear ASAP
-    response.
+    two nodes does in law (13)). :meth:`equilibrium` is Newton's method on the
+    free nodes with the analytic gradient and banded Hessian, a line search, a
+    positive semidefinite fallback where the Hessian is indefinite and a
+    saddle escape (buckling), warm-started from the previous shape moved by a
+    linear response (:class:`_NewtonPlant`).
+
+    The solve is free of units: it runs in lengths of the mean rest segment
+    ``h`` about the rest centroid, forces of ``EI / h^2``, so only
+    ``EA h^2 / EI``, ``weight h^3 / EI`` and ``forces h^2 / EI`` matter.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` rest shape (stress free).
+    constrained : sequence of int or Rig
+        Held and anchored nodes (or a rig: its ``constrained`` nodes).
+    closed : bool, optional
+        A closed ring.
+    EA : float, optional
+        Stretching stiffness [N], positive.
+    EI : float, optional
+        Bending stiffness [N m^2], positive.
+    weight : float, optional
+        Weight per unit length [N/m] along ``-y``.
+    forces : array_like, optional
+        ``(n, 2)`` constant external nodal forces [N].
+    tol : float, optional
+        Force tolerance relative to the bending force scale ``EI / L^2``
+        (L the rest length); the plant's ``tol`` attribute is the force.
+    max_iter : int, optional
+        Newton iterations per solve, at least 1.
+    strict : bool, optional
+        Raise :class:`asap.PlantError` when a solve does not converge (default);
+        with False, return the best finite shape with ``converged = False``.
+
+    Raises
+    ------
+    ValueError
+        If a parameter is not a finite number of the right sign, ``tol`` is
+        not positive, ``max_iter`` not a positive integer, ``strict`` not a
+        bool, or ``EA h^2 / EI`` lies outside
+        ``[1 / MAX_STIFFNESS_RATIO, MAX_STIFFNESS_RATIO]``.
     """
 
     def __init__(
@@ -55,50 +95,74 @@ class ElasticRod(_NewtonPlant):
         EA: float = 1e4,
         EI: float = 1.0,
         weight: float = 0.0,
-        forces=None,
+        forces: ArrayLike | None = None,
         tol: float = 1e-10,
         max_iter: int = 200,
+        strict: bool = True,
     ) -> None:
         super().__init__(rest, constrained, closed)
-        for name, val in (("EA", EA), ("EI", EI)):
-            if not (np.isfinite(val) and val > 0):
-                raise ValueError(f"{name} must be positive and finite, got {val!r}")
-        if not np.isfinite(weight):
-            raise ValueError(f"weight must be finite, got {weight!r}")
-        self.EA, self.EI, self.weight = float(EA), float(EI), float(weight)
+        EA = as_positive(EA, "EA (the stretching stiffness)")
+        EI = as_positive(EI, "EI (the bending stiffness)")
+        weight = as_finite_number(weight, "weight (per unit length)")
+        tol, max_iter, strict = self._newton_options(tol, max_iter, strict)
+        self.EA, self.EI, self.weight = EA, EI, weight
         n, c = self.n, self.rest
-        i = np.arange(n if closed else n - 1)
+        i = np.arange(n if self.closed else n - 1)
         self._edges = np.stack([i, (i + 1) % n], axis=1)
         e = c[self._edges[:, 1]] - c[self._edges[:, 0]]
-        self._l = np.hypot(e[:, 0], e[:, 1])
-        j = np.arange(n) if closed else np.arange(1, n - 1)
+        l_abs = np.hypot(e[:, 0], e[:, 1])
+        h = float(l_abs.mean())  # the length unit
+        kappa = EA * h * h / EI  # stretching / bending stiffness of a segment
+        if not (1.0 / MAX_STIFFNESS_RATIO <= kappa <= MAX_STIFFNESS_RATIO):
+            raise ValueError(
+                f"EA and EI: the stretching stiffness of a segment is {kappa:.3g} times its "
+                f"bending stiffness (EA h^2 / EI, h = {h:.3g} the mean rest segment), outside "
+                f"[{1 / MAX_STIFFNESS_RATIO:g}, {MAX_STIFFNESS_RATIO:g}]: the weaker one is lost "
+                "in the round-off of the stronger one. Choose EA and EI of plausible relative size"
+            )
+        force = EI / (h * h)  # the force unit
+        origin = c.mean(axis=0)
+        cl = (c - origin) / h
+        el = cl[self._edges[:, 1]] - cl[self._edges[:, 0]]
+        self._l = np.hypot(el[:, 0], el[:, 1])
+        j = np.arange(n) if self.closed else np.arange(1, n - 1)
         self._hinges = np.stack([(j - 1) % n, j, (j + 1) % n], axis=1)
-        ia = j - 1 if not closed else (j - 1) % n  # edge before the hinge node
-        ib = j if not closed else j % n  # edge after
+        ia = j - 1 if not self.closed else (j - 1) % n  # edge before the hinge node
+        ib = j if not self.closed else j % n  # edge after
         self._ea, self._eb = ia, ib
-        self._phibar = self._turning(e[ia], e[ib])
+        self._phibar = self._turning(el[ia], el[ib])
         self._lbar = 0.5 * (self._l[ia] + self._l[ib])
-        mass = np.zeros(n)
+        self._ks = kappa / self._l  # EA / l in force units per length unit
+        self._kb = 1.0 / self._lbar  # EI / lbar
+        mass = np.zeros(n)  # lumped lengths (relative)
         np.add.at(mass, self._edges[:, 0], 0.5 * self._l)
         np.add.at(mass, self._edges[:, 1], 0.5 * self._l)
-        self._f = np.zeros((n, 2))
-        self._f[:, 1] = -self.weight * mass
-        if forces is not None:
-            self._f += as_points(forces, "forces", n=n)
-        self._fvec = self._f.ravel()
+        f = np.zeros((n, 2))
+        with np.errstate(over="ignore", invalid="ignore"):
+            f[:, 1] = -weight * h * mass
+            if forces is not None:
+                f += as_points(forces, "forces", n=n)
+            self._fvec = (f / force).ravel()
+        if not np.all(np.isfinite(self._fvec)):
+            raise ValueError("weight and forces: the loads overflow relative to EI / h^2")
         self._de = np.stack([2 * self._edges, 2 * self._edges + 1], axis=2).reshape(-1, 4)
         self._dh = np.stack([2 * self._hinges, 2 * self._hinges + 1], axis=2).reshape(-1, 6)
-        h = float(self._l.mean())
+        rest_length = float(l_abs.sum())
+        # the work of the loads measured from the origin of the caller's frame
+        offset = -float(f.sum(axis=0) @ origin)
         self._setup_newton(
             [self._de, self._dh],
-            # force tolerance: tol relative to the bending force scale EI/L^2, but never
-            # below what round-off in the stretching forces allows (~1e-16 EA/h)
-            tol=max(float(tol) * self.EI / float(self._l.sum()) ** 2, 1e-13 * self.EA / h),
+            origin=origin,
+            unit=h,
+            energy_unit=force * h,
+            # tol relative to the bending force scale EI/L^2, in force units EI/h^2
+            tol=tol * (h / rest_length) ** 2,
             max_iter=max_iter,
-            energy_scale=self.EI / float(self._l.sum()) + self.EA * float(self._l.sum()) * 1e-8,
-            step_scale=0.5 * h,
-            curvature_scale=1e-4 * self.EA / h,
+            step_scale=0.5,
+            curvature_scale=1e-4 * kappa,
+            strict=strict,
         )
+        self._energy_offset = offset
 
     @staticmethod
     def _turning(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -108,36 +172,42 @@ class ElasticRod(_NewtonPlant):
     # -- energy, gradient, Hessian ----------------------------------------------------
     def _energy_grad(self, x: np.ndarray):
         q = x.reshape(-1, 2)
-        e = q[self._edges[:, 1]] - q[self._edges[:, 0]]
-        le = np.hypot(e[:, 0], e[:, 1])
-        ehat = e / le[:, None]
-        strain = le - self._l
-        ks = self.EA / self._l
-        a, b = e[self._ea], e[self._eb]
-        la2 = np.einsum("ij,ij->i", a, a)
-        lb2 = np.einsum("ij,ij->i", b, b)
-        phi = self._turning(a, b)
-        dphi = phi - self._phibar
-        kb = self.EI / self._lbar
-        E = (
-            0.5 * float(np.sum(ks * strain**2))
-            + 0.5 * float(np.sum(kb * dphi**2))
-            - float(self._fvec @ x)
-        )
-        # stretching gradient on the two edge nodes
-        fe = (ks * strain)[:, None] * ehat
-        g = np.zeros_like(q)
-        np.add.at(g, self._edges[:, 0], -fe)
-        np.add.at(g, self._edges[:, 1], fe)
-        # bending: dphi/da = -S a/|a|^2, dphi/db = S b/|b|^2
-        Sa = a @ S.T / la2[:, None]
-        Sb = b @ S.T / lb2[:, None]
-        gphi = np.stack([Sa, -Sa - Sb, Sb], axis=1)  # (h, 3, 2) w.r.t. nodes i-1, i, i+1
-        gb = (kb * dphi)[:, None, None] * gphi
-        for k in range(3):
-            np.add.at(g, self._hinges[:, k], gb[:, k])
+        with np.errstate(all="ignore"):  # a zero-length edge: outside the energy's domain
+            e = q[self._edges[:, 1]] - q[self._edges[:, 0]]
+            le = np.hypot(e[:, 0], e[:, 1])
+            ehat = e / le[:, None]
+            strain = le - self._l
+            ks = self._ks
+            a, b = e[self._ea], e[self._eb]
+            la2 = np.einsum("ij,ij->i", a, a)
+            lb2 = np.einsum("ij,ij->i", b, b)
+            phi = self._turning(a, b)
+            dphi = phi - self._phibar
+            kb = self._kb
+            work = self._fvec * x
+            Es = 0.5 * float(np.sum(ks * strain**2))
+            Eb = 0.5 * float(np.sum(kb * dphi**2))
+            E = Es + Eb - float(work.sum())
+            # round-off: of |e| (relative eps), of phi and of each work term
+            terms = Es + Eb + float(np.sum(ks * np.abs(strain) * le))
+            terms += float(np.sum(kb * np.abs(dphi) * (np.abs(phi) + np.abs(self._phibar))))
+            noise = 8.0 * EPS * (terms + float(np.abs(work).sum()))
+            if not (np.isfinite(E) and le.min() > 0):
+                return np.inf, np.inf, np.full_like(x, np.nan), None
+            # stretching gradient on the two edge nodes
+            fe = (ks * strain)[:, None] * ehat
+            g = np.zeros_like(q)
+            np.add.at(g, self._edges[:, 0], -fe)
+            np.add.at(g, self._edges[:, 1], fe)
+            # bending: dphi/da = -S a/|a|^2, dphi/db = S b/|b|^2
+            Sa = a @ S.T / la2[:, None]
+            Sb = b @ S.T / lb2[:, None]
+            gphi = np.stack([Sa, -Sa - Sb, Sb], axis=1)  # (h, 3, 2) w.r.t. nodes i-1, i, i+1
+            gb = (kb * dphi)[:, None, None] * gphi
+            for k in range(3):
+                np.add.at(g, self._hinges[:, k], gb[:, k])
         g = g.ravel() - self._fvec
-        return E, g, (ehat, le, ks, strain, a, b, la2, lb2, gphi, kb, dphi)
+        return E, noise, g, (ehat, le, ks, strain, a, b, la2, lb2, gphi, kb, dphi)
 
     def _blocks(self, aux, clamp: bool):
         ehat, le, ks, _, a, b, la2, lb2, gphi, kb, dphi = aux
