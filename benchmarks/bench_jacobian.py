@@ -10,6 +10,13 @@ J against the exact answer: with two gripped nodes the equilibrium is the
 similarity of the rest shape through them, J = N_s N_g^-1 with N the null
 space of A.
 
+Memory (second part, peak traced by ``tracemalloc`` during the call): all
+nodes but one gripped (n = 8000 and 10^5), every free node servoed
+(n = 10^5), both against the size of the output itself; and a plain sparse A
+of n = 10^5 with 1000 servoed nodes, which ``schur_servo_jacobian`` refuses
+up front. Goal: the all-but-one case at n = 8000 in at most a few seconds
+with memory bounded by a small multiple of O(n).
+
 Run:  python benchmarks/bench_jacobian.py
 """
 
@@ -17,6 +24,7 @@ from __future__ import annotations
 
 import sys
 import time
+import tracemalloc
 
 import numpy as np
 
@@ -95,7 +103,68 @@ def main() -> int:
         "goals (n=1e5 <= 1 s, slope <= 1.1, >= 100x faster than dense at n=2000): "
         + ("met" if goal else "NOT met")
     )
+    memory()
     return 0
+
+
+def traced(fn, *args):
+    """``(result or exception, seconds, peak bytes)`` of one call."""
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    try:
+        out = fn(*args)
+    except ValueError as exc:
+        out = exc
+    dt = time.perf_counter() - t0
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return out, dt, peak
+
+
+def memory() -> None:
+    print()
+    print("memory: peak traced during the call (tracemalloc), against the output's own size")
+    print(f"{'case':<44} {'time [s]':>9} {'peak [MB]':>10} {'output [MB]':>12} {'bytes/node':>11}")
+    results = {}
+    for label, n, kind in [
+        ("all nodes but one gripped", 8000, "allbutone"),
+        ("all nodes but one gripped", 100_000, "allbutone"),
+        ("every free node servoed", 100_000, "allservoed"),
+    ]:
+        c = arc(n)
+        model = asap.ASAPModel(c)
+        if kind == "allbutone":
+            s = [n // 2]
+            g = [i for i in range(n) if i != n // 2]
+        else:
+            g, s = [0, n - 1], list(range(1, n - 1))
+        J, dt, peak = traced(asap.servo_jacobian, model, g, s)
+        check = ""
+        if kind == "allbutone":  # no free node: -A_ss^-1 A_sg exactly (cheap on the plain A)
+            ref = asap.schur_servo_jacobian(model.A, g, s)
+            check = f"  (max |J - J_plain| = {np.abs(J - ref).max():.1e})"
+        else:
+            check = f"  (max |J - J_exact| = {np.abs(J - exact_jacobian(c, g, s)).max():.1e})"
+        results[kind, n] = (dt, peak)
+        print(
+            f"{label + f', n = {n}':<44} {dt:>9.3f} {peak / 1e6:>10.1f} {J.nbytes / 1e6:>12.2f} "
+            f"{peak / n:>11.0f}{check}"
+        )
+    n = 100_000
+    A = asap.asap_matrix(arc(n))
+    servoed = list(np.linspace(1, n - 2, 1000).astype(int))
+    out, dt, peak = traced(asap.schur_servo_jacobian, A, [0, n - 1], servoed)
+    refused = isinstance(out, ValueError)
+    print(
+        f"{'plain sparse A, n = 1e5, 1000 servoed':<44} {dt:>9.3f} {peak / 1e6:>10.1f} "
+        f"{'-':>12} {peak / n:>11.0f}  ({'refused: ' + str(out)[:60] + '...' if refused else 'computed'})"
+    )
+    dt, peak = results["allbutone", 8000]
+    print(
+        f"goal (all but one gripped, n = 8000: a few seconds, memory O(n)): "
+        f"{'met' if dt <= 5.0 and peak <= 2000 * 8000 else 'NOT met'} "
+        f"({dt:.3f} s, {peak / 1e6:.1f} MB; it was 53-102 s and 4.1 GB)"
+    )
 
 
 if __name__ == "__main__":

@@ -24,14 +24,26 @@ Prints per-step median and mean times, iteration counts, their ratio, the
 largest difference between the two solutions, and whether the goal of at
 most 1 ms per warm-started equilibrium at n = 60 is met.
 
-Run:  python benchmarks/bench_plant.py
+Scaling (second part): the same control-like gripper path (its first
+``--steps`` steps) on straight rods of n = 10^3 ... 3 x 10^4 nodes, and a closed
+ring (circumference 1 m, three grippers moving at about 0.1 m/s) of
+n = 10^3 and 4 x 10^3 nodes. Per size: median and largest time per
+warm-started solve, Newton iterations (median, largest), how many solves
+converged, and the peak memory of one solve (``tracemalloc``, a separate
+pass over a few steps) in total and per node. Goals: ARAPRod n = 10^4 and
+the ring n = 4000 within 0.2 s and 0.5 s a solve (median and largest), and
+memory per node about constant.
+
+Run:  python benchmarks/bench_plant.py [--steps K] [--skip-n60]
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
+import tracemalloc
 
 import numpy as np
 import scipy
@@ -162,13 +174,120 @@ def run_local_global(c, path, prev, tol, steps):
     return np.array(times), np.array(iters), np.array(shapes), lg.factor_time
 
 
-def main() -> int:
+def make_plant(rest, constrained, closed=False):
+    """An ARAPRod that reports, rather than raises, an unconverged solve."""
+    try:
+        return asap.ARAPRod(rest, constrained, closed=closed, strict=False)
+    except TypeError:  # a version of the package without the strict option
+        return asap.ARAPRod(rest, constrained, closed=closed)
+
+
+def ring_path(c: np.ndarray, held, steps: int) -> np.ndarray:
+    """Positions of three ring grippers for ``steps`` control-like steps, ``(steps + 1, 3, 2)``."""
+    t = DT * np.arange(steps)
+    v = 0.08 * np.stack(
+        [
+            np.stack([np.cos(0.5 * t), np.sin(0.7 * t)], axis=1),
+            np.stack([-np.sin(0.6 * t + 1), 0.5 * np.cos(0.4 * t)], axis=1),
+            np.stack([0.3 * np.sin(0.9 * t), -np.cos(0.5 * t + 2)], axis=1),
+        ],
+        axis=1,
+    )
+    return c[held][None] + np.concatenate([np.zeros((1, 3, 2)), DT * np.cumsum(v, axis=0)])
+
+
+def scaling_case(kind: str, n: int, steps: int):
+    """Times, iterations, convergence and peak memory of warm-started solves."""
+    if kind == "open":
+        c = asap.straight_rod(n, LENGTH)
+        held, closed = [0, n - 1], False
+        path = gripper_path(c)[: steps + 1]
+    else:
+        phi = 2 * np.pi * np.arange(n) / n
+        c = (LENGTH / (2 * np.pi)) * np.c_[np.cos(phi), np.sin(phi)]
+        held, closed = [0, n // 3, (2 * n) // 3], True
+        path = ring_path(c, held, steps)
+    rod = make_plant(c, held, closed)
+    times, iters, ok = [], [], []
+    for p in path[1:]:
+        prev, best = rod.shape.copy(), np.inf
+        for r in range(REPEATS):  # the same solve from the same previous shape: best of REPEATS
+            if r:
+                rod.shape = prev
+            t0 = time.perf_counter()
+            rod.equilibrium(p)
+            best = min(best, time.perf_counter() - t0)
+        times.append(best)
+        iters.append(rod.iterations)
+        ok.append(bool(rod.converged))
+    # peak memory of a solve: a second pass over the last few steps, from the shapes reached
+    rod2 = make_plant(c, held, closed)
+    peaks = []
+    for k, p in enumerate(path[1:]):
+        if k >= steps - 3:
+            tracemalloc.start()
+            rod2.equilibrium(p)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+            tracemalloc.stop()
+        else:
+            rod2.equilibrium(p)
+    return np.array(times), np.array(iters), np.array(ok), max(peaks)
+
+
+def scaling(steps: int) -> None:
+    print()
+    print(
+        f"scaling: warm-started control-like steps ({steps} per size, dt = {DT} s, ~0.1 m/s; "
+        f"each step's time the best of {REPEATS} solves from the same previous shape); "
+        "straight rods with two end grippers (the path above), rings (1 m) with three"
+    )
+    print(
+        f"{'case':<14} {'median [s]':>11} {'max [s]':>9} {'iter med':>9} {'iter max':>9} "
+        f"{'converged':>10} {'peak [MB]':>10} {'bytes/node':>11}"
+    )
+    rows = {}
+    for kind, n in [("open", 60), ("open", 1000), ("open", 3000), ("open", 10000),
+                    ("open", 30000), ("ring", 1000), ("ring", 4000)]:  # fmt: skip
+        t, it, ok, peak = scaling_case(kind, n, steps)
+        rows[kind, n] = (t, it, ok, peak)
+        print(
+            f"{kind + ' n=' + str(n):<14} {np.median(t):>11.4f} {t.max():>9.4f} "
+            f"{np.median(it):>9.0f} {it.max():>9d} {f'{ok.sum()}/{ok.size}':>10} "
+            f"{peak / 1e6:>10.2f} {peak / n:>11.0f}"
+        )
+    t_open, t_ring = rows["open", 10000][0], rows["ring", 4000][0]
+    met = t_open.max() <= 0.2 and t_ring.max() <= 0.5
+    print(
+        "goals (ARAPRod n = 1e4 <= 0.2 s and ring n = 4000 <= 0.5 s per solve, largest "
+        f"of {steps}): {'met' if met else 'NOT met'} (n = 1e4: median {np.median(t_open):.3f} s, "
+        f"max {t_open.max():.3f} s; ring: median {np.median(t_ring):.3f} s, max {t_ring.max():.3f} s)"
+    )
+    per = [rows["open", n][3] / n for n in (1000, 3000, 10000, 30000)]
+    print(
+        "memory per node (open rods, n = 1e3 .. 3e4): "
+        + ", ".join(f"{b:.0f}" for b in per)
+        + f" bytes; ratio largest / smallest {max(per) / min(per):.2f} (1 = linear in n)"
+    )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=40, help="steps per size in the scaling part")
+    ap.add_argument("--skip-n60", action="store_true", help="only the scaling part")
+    args = ap.parse_args(argv)
+    if args.steps < 4:
+        ap.error("--steps must be at least 4")
     cores = os.cpu_count()
     load = os.getloadavg()
     print(
         f"numpy {np.__version__}, scipy {scipy.__version__}, python {sys.version.split()[0]}; {cores} cores"
     )
     print(f"load average (1, 5, 15 min) at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    if args.skip_n60:
+        scaling(args.steps)
+        load = os.getloadavg()
+        print(f"load average (1, 5, 15 min) at end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+        return 0
     c = asap.straight_rod(N, LENGTH)
     path = gripper_path(c)
     gap = np.linalg.norm(path[:, 1] - path[:, 0], axis=1)
@@ -255,6 +374,7 @@ def main() -> int:
         f"{'met' if met else 'NOT met'} (median {1e3 * np.median(t_newton):.3f} ms, "
         f"mean {1e3 * t_newton.mean():.3f} ms, {np.mean(t_newton * 1e3 <= GOAL_MS):.0%} of steps within)"
     )
+    scaling(args.steps)
     load = os.getloadavg()
     print(f"load average (1, 5, 15 min) at end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     return 0
