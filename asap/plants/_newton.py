@@ -283,6 +283,7 @@ def newton_minimise(
     step_scale: float,
     curvature_scale: float = 1.0,
     escapes: int = 3,
+    start: tuple | None = None,
 ) -> NewtonResult:
     """Minimise an energy over the coordinates ``free`` of ``x`` from the start ``x``.
 
@@ -290,7 +291,8 @@ def newton_minimise(
     round-off in it, the gradient and what ``hessian(aux, clamp) -> H`` (the
     banded reduced Hessian; ``clamp=True`` asks for a positive semidefinite
     approximation) needs. A non-finite energy marks a point outside the
-    energy's domain; the start must be inside it.
+    energy's domain; the start must be inside it (``start``, if given, is
+    ``energy_grad(x)`` already computed).
 
     Newton steps with a non-monotone Armijo backtracking (the energy must fall
     below the largest of the last :data:`MEMORY` iterates'); a step that is not
@@ -347,7 +349,7 @@ def newton_minimise(
                 return xt, out
         return None
 
-    E, noise, g, aux = energy_grad(x)
+    E, noise, g, aux = energy_grad(x) if start is None else start
     while True:  # one Newton phase per escape
         recent = [E]  # energies of the last MEMORY iterates (non-monotone line search)
         it = 0
@@ -602,13 +604,15 @@ class _NewtonPlant(_Plant):
         guess = self._asap._map_motion(p - prev[c]) + prev
         guess[c] = p
         x0 = guess.ravel()
-        if not np.isfinite(self._energy_grad(x0)[0]):
+        start = self._energy_grad(x0)
+        if not np.isfinite(start[0]):
             # the linear prediction left the energy's domain (e.g. it collapsed an edge to
             # a point): start from the previous shape with the constrained nodes moved
             x0 = prev.copy()
             x0[c] = p
             x0 = x0.ravel()
-            if not np.isfinite(self._energy_grad(x0)[0]):
+            start = self._energy_grad(x0)
+            if not np.isfinite(start[0]):
                 raise ValueError(
                     "constrained_positions: the plant's energy is not finite with the "
                     "constrained nodes there (an edge of zero length or an overflow); "
@@ -624,6 +628,7 @@ class _NewtonPlant(_Plant):
             max_iter=self.max_iter,
             step_scale=self._sscale,
             curvature_scale=self._cscale,
+            start=start,
         )
         self.iterations, self.converged, self.buckled = res.iterations, res.converged, res.escaped
         if not res.converged and self.strict:

@@ -147,6 +147,11 @@ def _centred(loc: np.ndarray) -> np.ndarray:
     leave round-off of the size of the coordinates themselves).
     """
     p = loc.reshape(-1, 3, 2)
-    ea = p[:, 1] - p[:, 0]
-    eb = p[:, 2] - p[:, 1]
-    return np.stack([-(2.0 * ea + eb), ea - eb, ea + 2.0 * eb], axis=1).reshape(-1, 6) / 3.0
+    ea = (p[:, 1] - p[:, 0])[:, None, :]
+    eb = (p[:, 2] - p[:, 1])[:, None, :]
+    return (ea * _CA + eb * _CB).reshape(-1, 6)
+
+
+# node i of a triad about its centroid: CA[i] * (q1 - q0) + CB[i] * (q2 - q1)
+_CA = np.array([-2.0, 1.0, 1.0])[None, :, None] / 3.0
+_CB = np.array([-1.0, -1.0, 2.0])[None, :, None] / 3.0
