@@ -105,10 +105,12 @@ def test_strict_plant_raises_plant_error_and_keeps_its_shape(plant):
         rod.equilibrium(p)
     assert not rod.converged
     np.testing.assert_array_equal(rod.shape, c)
-    # non-strict: the best finite iterate, reported as unconverged
+    # non-strict: the finite iterate of lowest energy, reported as unconverged
     loose = plant(c, [0, 29], max_iter=1, strict=False)
     q = loose.equilibrium(p)
     assert not loose.converged and np.all(np.isfinite(q))
+    start = asap.ASAPRod(c, [0, 29]).equilibrium(p)  # where the solve started
+    assert loose.energy() < loose.energy(start)
     np.testing.assert_array_equal(loose.shape, q)
     # and the same problem with enough iterations converges (it is not an impossible one)
     assert plant(c, [0, 29]).equilibrium(p) is not None

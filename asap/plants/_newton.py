@@ -263,7 +263,7 @@ def fix_sign(v: np.ndarray, tie: float = 1e-6) -> np.ndarray:
 class NewtonResult(NamedTuple):
     """What :func:`newton_minimise` returns."""
 
-    x: np.ndarray  #: the minimiser found (the best iterate if not converged)
+    x: np.ndarray  #: the minimiser found (if not converged: the iterate of lowest energy)
     iterations: int  #: Newton iterations, over all saddle escapes
     converged: bool  #: the gradient reached the tolerance or its round-off floor
     escaped: bool  #: a saddle was left along a direction of negative curvature
@@ -305,7 +305,8 @@ def newton_minimise(
     after a full step of the positive definite exact Hessian smaller than
     ``ROUNDOFF * eps * max(|x|, 1)`` (it moves nothing but round-off). It
     stops unconverged after ``max_iter`` iterations (per escape) or when the
-    line search fails, and then returns the iterate with the smallest gradient.
+    line search fails, and then returns the iterate of lowest energy (the
+    line search is non-monotone, so that need not be the last one).
 
     Negative curvature is used in two places; eigenvalues above
     ``-1e-9 * curvature_scale`` (the Hessian's typical size) count as zero.
@@ -368,7 +369,7 @@ def newton_minimise(
             if it > 0 and (gn <= limit or (last_exact and last_step <= ROUNDOFF * EPS * reach)):
                 converged = True
                 break
-            if best is None or gn < best[0]:
+            if best is None or E < best[2]:
                 best = (gn, x, E, g, aux)
             if it >= max_iter:
                 break
@@ -415,7 +416,7 @@ def newton_minimise(
             recent = (recent + [E])[-MEMORY:]
             last_exact, last_step = exact and t == 1.0, float(np.abs(step).max())
         if not converged:
-            if best is not None and best[0] < gn:
+            if best is not None and best[2] < E:
                 gn, x, E, g, aux = best
             return NewtonResult(x, total, False, escaped, gn, limit)
         if last_exact and last_step <= 1e-3 * step_scale:
@@ -586,7 +587,7 @@ class _NewtonPlant(_Plant):
         PlantError
             If Newton's method does not converge within ``max_iter``
             iterations (only with ``strict=True``, the default; with
-            ``strict=False`` the best finite iterate is returned and
+            ``strict=False`` the finite iterate of lowest energy is returned and
             ``converged`` is False). The plant's shape is then left as it was.
         """
         held = self._positions(constrained_positions)

@@ -57,7 +57,7 @@ class ARAPRod(_NewtonPlant):
         Newton iterations per solve (per saddle escape), at least 1.
     strict : bool, optional
         Raise :class:`asap.PlantError` when a solve does not converge (default);
-        with False, return the best finite shape with ``converged = False``.
+        with False, return the finite iterate of lowest energy with ``converged = False``.
 
     Raises
     ------

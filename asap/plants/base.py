@@ -26,7 +26,7 @@ class PlantError(RuntimeError):
     """A plant could not find the equilibrium it was asked for (no finite, converged shape).
 
     Raised by a strict plant (the default) whose solver stops short of its
-    tolerance; a plant built with ``strict=False`` returns its best finite
+    tolerance; a plant built with ``strict=False`` returns its lowest-energy finite
     shape instead and reports ``converged = False``. Impossible constraints or
     parameters raise ``ValueError`` instead.
     """

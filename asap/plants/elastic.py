@@ -76,7 +76,7 @@ class ElasticRod(_NewtonPlant):
         Newton iterations per solve, at least 1.
     strict : bool, optional
         Raise :class:`asap.PlantError` when a solve does not converge (default);
-        with False, return the best finite shape with ``converged = False``.
+        with False, return the finite iterate of lowest energy with ``converged = False``.
 
     Raises
     ------
