@@ -165,7 +165,7 @@ def _score(
 ) -> GraspScore:  # fmt: skip
     state, asap_res = _asap_reach(model, rig, sv, tg, c)
     try:
-        plant = ARAPRod(c, rig)
+        plant = ARAPRod(c, rig, strict=False)  # an unsettled model makes the grasp unusable
         ctrl = ShapeController(c, sv, rig)
         goal, res = _arap_reach(plant, ctrl, sv, tg, state, iterations)
         if res > REACH_TOL:

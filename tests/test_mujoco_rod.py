@@ -244,7 +244,7 @@ def test_an_unsettled_rod_raises_or_reports(clamped):
     p = rig.positions(rig.state(rest) + [-0.05, 0.1, 0.4], rest)
     with pytest.raises(asap.PlantError, match="did not settle"):
         asap.plants.MujocoRod(rest, rig, max_steps=1).equilibrium(p)
-    rod = asap.plants.MujocoRod(rest, rig, max_steps=1, raise_on_failure=False)
+    rod = asap.plants.MujocoRod(rest, rig, max_steps=1, strict=False)
     q = rod.equilibrium(p)
     assert not rod.converged and rod.steps == 1 and rod.last_move > rod.tol
     assert np.all(np.isfinite(q))

@@ -206,13 +206,13 @@ def make_plant(kind: str, rest: NDArray[np.float64], constrained, settings: Sett
     redrawn, and a run goes on.
     """
     if kind == "arap":
-        return ARAPRod(rest, constrained)
+        return ARAPRod(rest, constrained, strict=False)
     if kind == "elastic":
-        return ElasticRod(rest, constrained, EA=settings.EA, EI=settings.EI)
+        return ElasticRod(rest, constrained, EA=settings.EA, EI=settings.EI, strict=False)
     if kind == "mujoco":
         from ..plants import MujocoRod
 
-        return MujocoRod(rest, constrained, EA=settings.EA, EI=settings.EI, raise_on_failure=False)
+        return MujocoRod(rest, constrained, EA=settings.EA, EI=settings.EI, strict=False)
     raise ValueError(f"unknown plant {kind!r}: use one of {', '.join(PLANTS)}")
 
 

@@ -179,7 +179,7 @@ def reference_targets(
     """
     rest = rest_shape(n, side=side)
     rig = Rig.both_ends(n)
-    plant = ARAPRod(rest, rig)
+    plant = ARAPRod(rest, rig, strict=False)
     out = []
     for stage in stages:
         start = rig.state(plant.shape)
@@ -226,7 +226,7 @@ def run_fig3(
     """
     rest = rest_shape(n, side=side)
     rig = Rig.both_ends(n)
-    plant = ARAPRod(rest, rig)
+    plant = ARAPRod(rest, rig, strict=False)
     records = []
     for stage in stages:
         ctrl = ShapeController(rest, list(stage.servoed), rig, gain=gain)

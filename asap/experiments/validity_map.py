@@ -131,13 +131,17 @@ def rest_shape(setup: Setup | str) -> NDArray[np.float64]:
 
 
 def make_plant(kind: str, rest: NDArray[np.float64], rig: Rig):
-    """The plant by name: ``"arap"``, ``"elastic"`` or ``"elastic-gravity"`` (the elastic rod under its weight)."""
+    """The plant by name: ``"arap"``, ``"elastic"`` or ``"elastic-gravity"`` (the elastic rod under its weight).
+
+    The plants report a solve that did not settle (``converged`` False) rather than raise: a map
+    cell or a case whose path does not settle is marked invalid.
+    """
     if kind == "arap":
-        return ARAPRod(rest, rig)
+        return ARAPRod(rest, rig, strict=False)
     if kind == "elastic":
-        return ElasticRod(rest, rig, EA=EA, EI=EI)
+        return ElasticRod(rest, rig, EA=EA, EI=EI, strict=False)
     if kind == "elastic-gravity":
-        return ElasticRod(rest, rig, EA=EA, EI=EI, weight=WEIGHT)
+        return ElasticRod(rest, rig, EA=EA, EI=EI, weight=WEIGHT, strict=False)
     raise ValueError(f"unknown plant {kind!r}: use one of {', '.join(PLANTS)}")
 
 

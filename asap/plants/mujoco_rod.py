@@ -53,7 +53,7 @@ state to ``qpos0``, the rest shape (it also prints the warning and appends it
 to ``MUJOCO_LOG.TXT`` in the working directory). Every settle watches MuJoCo's warning
 counters and raises :class:`asap.PlantError` instead. A settle that reaches
 ``max_steps`` raises :class:`asap.PlantError` too, or, with
-``raise_on_failure=False``, returns the last shape with ``converged`` False.
+``strict=False``, returns the last shape with ``converged`` False.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._checks import as_number, as_positive
 from ..rig import Rig
 from .asap_rod import ASAPRod
-from .base import PlantError, _Plant
+from .base import PlantError, _as_flag, _Plant
 
 __all__ = ["MujocoRod"]
 
@@ -122,7 +122,7 @@ class MujocoRod(_Plant):
     timestep : float, optional
         MuJoCo's time step [s] (with the velocities reset every step only
         ``M / h^2`` matters; kept at 1 so the vertex mass is that stiffness).
-    raise_on_failure : bool, optional
+    strict : bool, optional
         Whether a settle that reaches ``max_steps`` raises
         :class:`asap.PlantError` (default) or returns with ``converged`` False.
 
@@ -159,7 +159,7 @@ class MujocoRod(_Plant):
         max_steps: int = 5000,
         regularization: float = 1.0,
         timestep: float = 1.0,
-        raise_on_failure: bool = True,
+        strict: bool = True,
     ) -> None:
         super().__init__(rest, constrained, closed)
         if self.closed:
@@ -177,7 +177,7 @@ class MujocoRod(_Plant):
         if steps != int(steps) or steps < 1:
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
         self.max_steps = int(steps)
-        self.raise_on_failure = bool(raise_on_failure)
+        self.strict = _as_flag(strict, "strict")
         if self.regularization * self.timestep**2 < 1e-12:
             raise ValueError(
                 "regularization * timestep**2 is the vertex mass MuJoCo integrates and must be at "
@@ -322,7 +322,7 @@ class MujocoRod(_Plant):
             If the positions are not ``(len(constrained), 2)`` finite numbers.
         asap.PlantError
             If MuJoCo's simulation became unstable (MuJoCo would reset it), or if
-            the settle reached ``max_steps`` and ``raise_on_failure`` is true.
+            the settle reached ``max_steps`` and ``strict`` is true.
         """
         t0 = time.perf_counter()
         p = self._positions(constrained_positions)
@@ -363,7 +363,7 @@ class MujocoRod(_Plant):
         self._shape = q
         self.converged, self.steps, self.last_move = converged, steps, move
         self.settle_time = time.perf_counter() - t0
-        if not converged and self.raise_on_failure:
+        if not converged and self.strict:
             raise PlantError(
                 f"MuJoCo's rod did not settle in {self.max_steps} steps (the last step still "
                 f"moved a node by {move:.3g} m > tol = {self.tol:g} m): raise max_steps or "
