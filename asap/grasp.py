@@ -6,8 +6,8 @@ rest shape, the servoed nodes and their targets, :func:`choose_grasp` scores
 every candidate grasp with two offline models of the rod and returns the best:
 
 1. the ASAP model (eqs. (1)-(3)): its equilibrium is linear in the held
-   positions, so the gripper positions that put the servoed nodes nearest their
-   targets are one least-squares solve (law (11)): a starting guess (for a
+   positions, so the least gripper motion from rest that puts the servoed nodes
+   nearest their targets is one least-squares solve (law (11)): a starting guess (for a
    straight rod and two position grippers every grasp reaches the same
    similarities of the rest shape, so this alone cannot rank grasps);
 2. an ARAP model of the rod (:class:`asap.ARAPRod`, a model evaluated offline,
@@ -122,7 +122,11 @@ def _asap_reach(model: ASAPModel, rig: Rig, servoed: list[int], targets: NDArray
     Jg, Ja = J[:, :ng], J[:, ng:]
     anchors = rest[list(rig.anchored)].ravel()
     rhs = targets.ravel() - (Ja @ anchors if anchors.size else 0.0)
-    x, *_ = np.linalg.lstsq(Jg, rhs, rcond=None)
+    # the least motion from rest (not the least-norm state, which shrinks the rod to a point:
+    # scaling is free for ASAP)
+    x0 = rig.state(rest).ravel()
+    dx, *_ = np.linalg.lstsq(Jg, rhs - Jg @ x0, rcond=None)
+    x = x0 + dx
     resid = Jg @ x - rhs
     return x.reshape(-1, 2), float(np.abs(resid).max())
 
@@ -356,6 +360,13 @@ def choose_grasp(
     ------
     ValueError
         For bad input, or if no candidate's model settles at all.
+
+    Notes
+    -----
+    The ARAP model reaches the targets from rest, so it needs the same buckled branch as
+    the rod: give the rest shape as it is, not idealised. A perfectly straight rod pushed
+    along its chord buckles to a side that only round-off chooses
+    (:func:`asap.imperfect_rest` makes the book's rods a micrometre off straight).
 
     Examples
     --------

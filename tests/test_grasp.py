@@ -9,8 +9,11 @@ from asap.grasp import REACH_TOL, GraspScore, score_grasps
 
 @pytest.fixture(scope="module")
 def task():
-    """Targets the ARAP rod reaches with grippers at nodes 6 and 24 (pushed 5 cm apart sideways)."""
-    rest = asap.straight_rod(30, 1.0)
+    """Targets the ARAP rod reaches with grippers at nodes 6 and 24 (pushed 5 cm apart sideways).
+
+    The rod is a micrometre off straight, as the book's: pushed along its chord, a perfectly
+    straight rod buckles to a side that only round-off chooses."""
+    rest = asap.imperfect_rest(asap.straight_rod(30, 1.0))
     rig = asap.Rig(gripped=(6, 24))
     plant = asap.ARAPRod(rest, rig)
     goal = rig.state(rest) + [[0.0, 0.05], [-0.05, -0.05]]

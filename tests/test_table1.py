@@ -172,13 +172,13 @@ def test_refit_of_experiment_1_from_a_straight_rod():
     m = T.mismatch(e, geo, "target")
     assert m[0] < 1e-3 and m[1] < 0.01
 
-    # ... and it is the stored one: the stored data come from this code. The 60-evaluation
-    # fit stops in a flat valley of the cost, at a point round-off moves (up to 3e-3 between
-    # BLAS kernels), hence 1 cm / 0.01 rad
-    def numbers(g):
-        return np.array([*g.base, g.base_angle, *g.grip, *g.target_grip])
-
-    assert np.abs(numbers(geo) - numbers(stored)).max() < 1e-2
+    # ... and the stored set-up, made by this search with an earlier solver, still fits as
+    # well with this one. The 60-evaluation fit stops in a flat valley of the cost, at a
+    # point the solver's round-off moves (by up to 0.09 in the base angle), so the refit is
+    # not compared with the stored numbers, only held to the same criteria
+    assert T.mismatch(e, stored).max() < 1e-3
+    ms = T.mismatch(e, stored, "target")
+    assert ms[0] < 1e-3 and ms[1] < 0.01
 
 
 def test_experiment_1_converges_in_simulation():
