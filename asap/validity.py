@@ -154,9 +154,11 @@ def gradient_angles(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDAr
 
     The node totals (summed over the triads a node belongs to) of
     :func:`asap.arap_gradient` and :func:`asap.asap_gradient`; NaN where either
-    is zero (below 1e-12 of a rest segment: round-off, e.g. at a similarity of the
-    rest shape). For one triad the angle is always below 90 degrees (see the
-    chapter); for node totals it need not be.
+    has no direction: below a millionth of that gradient's largest node total (at
+    an equilibrium of an ARAP rod the free nodes' ARAP gradient is the solver's
+    residual, round-off, and only the held nodes feel a force), or below 1e-12 of
+    a rest segment (e.g. at a similarity of the rest shape). For one triad the
+    angle is always below 90 degrees (see the chapter); for node totals it need not be.
 
     Parameters
     ----------
@@ -178,7 +180,7 @@ def gradient_angles(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDAr
     c = np.asarray(rest, dtype=float)
     seg = np.hypot(*np.diff(c, axis=0).T)
     tiny = 1e-12 * float(seg.mean())
-    ok = (nr > tiny) & (nh > tiny)
+    ok = (nr > max(tiny, 1e-6 * nr.max())) & (nh > max(tiny, 1e-6 * nh.max()))
     out[ok] = np.arccos(np.clip(dot[ok] / (nr[ok] * nh[ok]), -1.0, 1.0))
     return out
 

@@ -163,3 +163,14 @@ def test_gradient_angles_against_finite_differences_of_the_energies():
     np.testing.assert_allclose(np.cos(ang), cos, atol=1e-4)
     assert np.all(ang[3:-3] > np.pi / 2) and np.all(ang[[0, -1]] < np.pi / 2)
     assert np.all(np.isnan(gradient_angles(rest, rest)))  # both gradients vanish at rest
+
+
+def test_gradient_angles_have_no_direction_where_the_arap_rod_is_in_equilibrium():
+    rest = asap.imperfect_rest(asap.straight_rod(20, 1.0))
+    rig = asap.Rig.both_ends(20)
+    plant = asap.ARAPRod(rest, rig)
+    q = plant.equilibrium(rig.positions(rig.state(rest) + [[0.0, 0.0], [-0.2, 0.1]], rest))
+    angles = gradient_angles(q, rest)
+    # free nodes: the ARAP gradient is the solver's residual; held nodes: the grip forces
+    assert np.isnan(angles[2:-2]).all()
+    assert np.isfinite(angles[[0, -1]]).all()
