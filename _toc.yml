@@ -33,6 +33,7 @@ parts:
   - caption: Beyond the paper
     numbered: true
     chapters:
+      - file: notebooks/10_other_claims           # n, the rod's length, rings (Sect. V-B)
       - file: notebooks/12_benchmark              # five Jacobians, two rods, 200 tasks
 
   - caption: Back matter
