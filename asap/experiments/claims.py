@@ -822,11 +822,11 @@ def compare(runs: dict, ids: Sequence[int], keys: Sequence, reference) -> list[d
     """Success rates and paired comparisons of suite runs against a reference setting.
 
     For each setting ``key`` (e.g. ``(n, length)``), over the tasks ``ids``: the
-    successes and their 95 % Wilson interval (:func:`asap.stats.wilson_interval`); against
+    successes and their 95 % Wilson interval (``asap.stats.wilson_interval``); against
     the reference setting, the exact McNemar test on the same tasks
-    (:func:`asap.stats.mcnemar`), its p-value adjusted by Holm over all the settings
-    compared (:func:`asap.stats.holm`), and the median over the tasks both solve of the
-    ratio of steps, with a bootstrap 95 % interval (:func:`asap.stats.bootstrap_median`,
+    (``asap.stats.mcnemar``), its p-value adjusted by Holm over all the settings
+    compared (``asap.stats.holm``), and the median over the tasks both solve of the
+    ratio of steps, with a bootstrap 95 % interval (``asap.stats.bootstrap_median``,
     seed 1; NaN when no task is solved by both).
 
     Parameters
@@ -956,7 +956,7 @@ def ring_rates(kind: str, count: int, pose: bool, servoed: Sequence[int], n: int
     """The local convergence rates at rest of the ASAP controller on a ring.
 
     :func:`asap.validity.convergence_rates` of the plant's true Jacobian at rest
-    (:func:`asap.validity.plant_jacobian`) against the constant ASAP Jacobian (eq. (9),
+    (``asap.validity.plant_jacobian``) against the constant ASAP Jacobian (eq. (9),
     with eq. (12) for pose grippers) the law inverts.
 
     Returns
