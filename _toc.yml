@@ -34,6 +34,7 @@ parts:
     numbered: true
     chapters:
       - file: notebooks/09_where_it_works         # when a constant Jacobian converges
+      - file: notebooks/10_other_claims           # n, the rod's length, rings (Sect. V-B)
       - file: notebooks/12_benchmark              # seven Jacobians, three rods
 
   - caption: Back matter
