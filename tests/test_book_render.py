@@ -317,6 +317,7 @@ API_MODULES = (
     "asap.plots",
     "asap.experiments.fig3",
     "asap.experiments.table1",
+    "asap.experiments.claims",
     "asap.experiments.validity_map",
     "asap.experiments.grasp_selection",
     "asap.validity",
