@@ -93,7 +93,7 @@ def make_controller(
     (2, 2)
     """
     if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}: use asap, dr, broyden, arap or oracle")
+        raise ValueError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
     rig = _rig_from(rig, gripped, grippers, anchored, closed)
     c = as_rest(rest, rig.closed)
     if name == "asap":
