@@ -10,8 +10,9 @@ two ways, each following a control-loop-like sequence of 300 gripper motions
 * a clamp at nodes 0, 1 and a pose gripper at the other end (law (13)),
   moving and turning.
 
-Both plants settle the same sequence of constrained positions. Prints the
-median and mean milliseconds per settle, MuJoCo's steps per settle, the ratio
+The sequences are asap.experiments.mujoco_validation.position_sequence and
+pose_sequence. Both plants settle the same sequence of constrained positions.
+Prints the median and mean milliseconds per settle, MuJoCo's steps per settle, the ratio
 MuJoCo / ElasticRod, the largest distance between the two plants' shapes and
 the largest strain of the rod's length.
 The goal is a few milliseconds per warm-started settle at n = 40.
@@ -26,35 +27,10 @@ import time
 import numpy as np
 
 import asap
+from asap.experiments.mujoco_validation import pose_sequence, position_sequence
 from asap.plants import MujocoRod
 
 N, L, STEPS, DT = 40, 0.8, 300, 0.05
-
-
-def position_sequence(rest: np.ndarray) -> list[np.ndarray]:
-    """End positions: approach (the rod bends), then wander, at about 0.1 m/s."""
-    t = DT * np.arange(1, STEPS + 1)
-    ends = rest[[0, -1]]
-    out = []
-    for tk in t:
-        a = min(tk, 5.0) / 5.0  # first 5 s: the ends approach by 0.25 m
-        w = max(tk - 5.0, 0.0)
-        left = ends[0] + [0.02 * np.sin(0.8 * w), 0.05 * np.sin(0.5 * w)]
-        right = ends[1] + [-0.25 * a + 0.03 * np.sin(0.6 * w), 0.08 * np.sin(0.4 * w)]
-        out.append(np.array([left, right]))
-    return out
-
-
-def pose_sequence(rest: np.ndarray, rig: asap.Rig) -> list[np.ndarray]:
-    """Pose gripper states: approach the clamp by 0.15 m, then move and turn (0.1 m/s, 0.4 rad/s)."""
-    st0 = rig.state(rest)
-    t = DT * np.arange(1, STEPS + 1)
-    out = []
-    for tk in t:
-        a = min(tk, 3.0) / 3.0
-        d = [-0.15 * a - 0.05 * np.sin(0.3 * tk), 0.2 * np.sin(0.4 * tk), 1.2 * np.sin(0.35 * tk)]
-        out.append(rig.positions(st0 + np.array(d), rest))
-    return out
 
 
 def run(rest, rig, seq) -> None:
@@ -88,11 +64,11 @@ def main() -> None:
     print(f"Cost per warm-started settle, n = {N}, L = {L} m, {STEPS} gripper motions each")
     rest = asap.imperfect_rest(asap.straight_rod(N, L), 1e-6, seed=0)
     print("\nPosition grippers at both ends (law (11)):")
-    run(rest, asap.Rig.both_ends(N), position_sequence(rest))
+    run(rest, asap.Rig.both_ends(N), position_sequence(rest, STEPS, DT))
     rest = asap.straight_rod(N, L)
     rig = asap.Rig.clamped(N)
     print("\nClamp + pose gripper (law (13)):")
-    run(rest, rig, pose_sequence(rest, rig))
+    run(rest, rig, pose_sequence(rest, rig, STEPS, DT))
 
 
 if __name__ == "__main__":

@@ -320,6 +320,7 @@ API_MODULES = (
     "asap.experiments.claims",
     "asap.experiments.validity_map",
     "asap.experiments.grasp_selection",
+    "asap.experiments.mujoco_validation",
     "asap.validity",
     "asap.grasp",
     "asap.stats",
