@@ -486,14 +486,18 @@ def make_plant(kind: str, t: Task):
 
     ``"elastic"`` is an :class:`asap.ElasticRod` of :data:`FINE_NODES` nodes and the
     task's length (``EA``, ``EI`` of :data:`EA`, :data:`EI`), seen through the task's
-    n nodes by :class:`Resampled`.
+    n nodes by :class:`Resampled`. Both are built with ``strict=False``: a solve
+    that does not settle is recorded (``Record.plant_converged``), not raised, as in
+    the benchmark.
     """
     if kind == "arap":
-        return ARAPRod(t.rest, t.rig)
+        return ARAPRod(t.rest, t.rig, strict=False)
     if kind == "elastic":
         angle = np.pi / 2 if t.name == "table1" else 0.0
         rest = straight_rod(FINE_NODES, t.length, angle=angle)
-        fine = ElasticRod(rest, Resampled.fine_constrained(t.rig, t.n, FINE_NODES), EA=EA, EI=EI)
+        fine = ElasticRod(
+            rest, Resampled.fine_constrained(t.rig, t.n, FINE_NODES), EA=EA, EI=EI, strict=False
+        )
         return Resampled(fine, t.rig, t.n)
     raise ValueError(f"unknown plant {kind!r}: use 'arap' or 'elastic'")
 
@@ -666,13 +670,14 @@ def _suite_plant(kind: str, n: int, length: float):
     """The suite's plant and the rig the controller of ``n`` nodes holds it with."""
     rig = _suite_rig(n)
     if kind == "arap":
-        return ARAPRod(straight_rod(n, length), rig), rig
+        return ARAPRod(straight_rod(n, length), rig, strict=False), rig
     if kind == "elastic":
         fine = ElasticRod(
             straight_rod(FINE_NODES, length),
             Resampled.fine_constrained(rig, n, FINE_NODES),
             EA=EA,
             EI=EI,
+            strict=False,
         )
         return Resampled(fine, rig, n), rig
     raise ValueError(f"unknown plant {kind!r}: use 'arap' or 'elastic'")
@@ -946,9 +951,9 @@ def ring_theory_rate(angle: ArrayLike, count: int, terms: int = 4000) -> NDArray
 
 def _ring_plant(kind: str, rest, rig: Rig):
     if kind == "arap":
-        return ARAPRod(rest, rig)
+        return ARAPRod(rest, rig, strict=False)
     if kind == "elastic":
-        return ElasticRod(rest, rig, EA=EA, EI=EI)
+        return ElasticRod(rest, rig, EA=EA, EI=EI, strict=False)
     raise ValueError(f"unknown plant {kind!r}: use 'arap' or 'elastic'")
 
 
