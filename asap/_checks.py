@@ -135,6 +135,13 @@ def as_optional_positive(x: object, name: str) -> float | None:
     return None if x is None else as_positive(x, name)
 
 
+def as_flag(x: object, name: str) -> bool:
+    """``x`` as a bool; anything but a bool (or numpy bool) is refused with a ValueError."""
+    if not isinstance(x, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {x!r}")
+    return bool(x)
+
+
 def as_count(x: object, name: str, minimum: int = 0) -> int:
     """An integer >= ``minimum``; floats are refused rather than truncated."""
     if isinstance(x, (bool, np.bool_)):

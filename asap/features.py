@@ -19,7 +19,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_array, as_points, frozen
+from ._checks import _plain_array, as_array, as_points, frozen
 from .geometry import point_pose, wrap_angle
 from .jacobian import point_pose_jacobian
 
@@ -134,7 +134,12 @@ class Pose:
     size = 3
 
     def check_target(self, target: ArrayLike) -> NDArray[np.float64]:
-        t = np.asarray(target, dtype=float).ravel() if not isinstance(target, str) else None
+        try:
+            t = _plain_array(target, "the pose target").ravel()
+        except ValueError as exc:
+            if "complex" in str(exc) or "masked" in str(exc):
+                raise
+            t = None
         if t is None or t.shape != (3,) or not np.all(np.isfinite(t)):
             raise ValueError(f"a pose target must be a finite [x, y, beta], got {target!r}")
         return t

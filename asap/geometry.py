@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_finite_number, as_points, as_positive
+from ._checks import _plain_array, as_finite_number, as_points, as_positive
 
 __all__ = [
     "S",
@@ -257,7 +257,12 @@ def gripper_pose(g1: ArrayLike, g2: ArrayLike) -> NDArray[np.float64]:
     ValueError
         If the two nodes coincide (the angle is undefined).
     """
-    p = as_points(np.vstack([np.ravel(g1), np.ravel(g2)]), "gripped node positions", n=2)
+    p = np.vstack(
+        [
+            as_points(g1, "g1 (the gripper's first node)", n=1),
+            as_points(g2, "g2 (its second node)", n=1),
+        ]
+    )
     d = p[1] - p[0]
     if np.hypot(*d) == 0:
         raise ValueError(
@@ -285,11 +290,10 @@ def gripped_nodes_from_pose(pose: ArrayLike, grip_length: float) -> NDArray[np.f
     numpy.ndarray
         ``(2, 2)`` positions of the two nodes.
     """
-    p = np.asarray(pose, dtype=float)
+    p = _plain_array(pose, "pose (a gripper's [x, y, beta])")
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(f"a gripper pose must be a finite [x, y, beta], got {pose!r}")
-    if not np.isfinite(grip_length) or grip_length <= 0:
-        raise ValueError(f"the gripped length must be positive and finite, got {grip_length!r}")
+    grip_length = as_positive(grip_length, "the gripped length grip_length")
     u = 0.5 * grip_length * np.array([np.cos(p[2]), np.sin(p[2])])
     return np.vstack([p[:2] - u, p[:2] + u])
 
@@ -317,7 +321,12 @@ def point_pose(q_i: ArrayLike, q_j: ArrayLike) -> NDArray[np.float64]:
     ValueError
         If the two nodes coincide.
     """
-    p = as_points(np.vstack([np.ravel(q_i), np.ravel(q_j)]), "servoed node positions", n=2)
+    p = np.vstack(
+        [
+            as_points(q_i, "q_i (the first servoed node)", n=1),
+            as_points(q_j, "q_j (the second)", n=1),
+        ]
+    )
     d = p[1] - p[0]
     if np.hypot(*d) == 0:
         raise ValueError(
@@ -340,7 +349,7 @@ def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
     numpy.ndarray
         The wrapped angle(s), same shape as ``a``.
     """
-    return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+    return (_plain_array(a, "a (the angles to wrap)") + np.pi) % (2 * np.pi) - np.pi
 
 
 def _fractional(at: ArrayLike, n: int) -> tuple[NDArray[np.int_], NDArray[np.float64]]:

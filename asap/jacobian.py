@@ -302,7 +302,12 @@ def point_pose_jacobian(q_i: ArrayLike, q_j: ArrayLike) -> NDArray[np.float64]:
     ValueError
         If the two nodes coincide.
     """
-    p = as_points(np.vstack([np.ravel(q_i), np.ravel(q_j)]), "servoed node positions", n=2)
+    p = np.vstack(
+        [
+            as_points(q_i, "q_i (the first servoed node)", n=1),
+            as_points(q_j, "q_j (the second)", n=1),
+        ]
+    )
     dx, dy = p[1] - p[0]
     d2 = dx * dx + dy * dy
     if d2 == 0:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_array, as_nodes, as_points, as_rest, disjoint
+from ._checks import as_array, as_count, as_flag, as_nodes, as_points, as_rest, disjoint
 from .geometry import gripped_nodes_from_pose, gripper_pose
 from .model import check_pinned
 
@@ -25,6 +25,11 @@ __all__ = ["Rig"]
 def _node_tuple(nodes: object, name: str) -> tuple[int, ...]:
     # structural checks that need no rod: integers, not negative, no repeats
     return tuple(as_nodes(nodes, name, n=2**62, allow_empty=True))
+
+
+def _node_count(n: object) -> int:
+    # the rod size a factory is given: a whole number of at least 3 nodes
+    return as_count(n, "n (the number of nodes of the rod)", minimum=3)
 
 
 def _pair_tuple(grippers: object) -> tuple[tuple[int, int], ...]:
@@ -104,12 +109,13 @@ class Rig:
         object.__setattr__(self, "gripped", gripped)
         object.__setattr__(self, "grippers", grippers)
         object.__setattr__(self, "anchored", anchored)
-        object.__setattr__(self, "closed", bool(self.closed))
+        object.__setattr__(self, "closed", as_flag(self.closed, "closed"))
 
     # -- factories ---------------------------------------------------------------------
     @classmethod
     def both_ends(cls, n: int) -> Rig:
         """Position grippers at the two end nodes, law (11): the paper's simulation (Sect. V-A)."""
+        n = _node_count(n)
         return cls(gripped=(0, n - 1))
 
     @classmethod
@@ -118,6 +124,7 @@ class Rig:
 
         ``end="first"`` clamps nodes (0, 1) and grips (n-2, n-1); ``"last"`` the reverse.
         """
+        n = _node_count(n)
         if end == "first":
             return cls(grippers=((n - 2, n - 1),), anchored=(0, 1))
         if end == "last":
@@ -127,6 +134,7 @@ class Rig:
     @classmethod
     def pose_ends(cls, n: int) -> Rig:
         """Two pose grippers, one at each end: (0, 1) and (n-2, n-1), law (13)."""
+        n = _node_count(n)
         return cls(grippers=((0, 1), (n - 2, n - 1)))
 
     @classmethod
@@ -136,6 +144,9 @@ class Rig:
         Position grippers at nodes ``round(k n / count)``, or (with ``pose``) pose
         grippers holding those nodes and their successors.
         """
+        n = _node_count(n)
+        count = as_count(count, "count (the number of grippers)", minimum=1)
+        pose = as_flag(pose, "pose")
         at = [int(round(k * n / count)) % n for k in range(count)]
         if pose:
             return cls(grippers=tuple((i, (i + 1) % n) for i in at), closed=True)

@@ -436,3 +436,216 @@ def test_plain_matrix_with_too_many_servoed_nodes_is_rejected_not_exhausting_mem
     A = asap.asap_matrix(asap.straight_rod(n, 1.0))  # a plain matrix: the Schur route
     with pytest.raises(ValueError, match="too many"):
         asap.schur_servo_jacobian(A, [0, n - 1], list(range(1, n - 1)))
+
+
+# ---- arrays are copied on the way in and kept read-only -----------------------------------
+
+
+@pytest.mark.parametrize("plant", [asap.ASAPRod, asap.ARAPRod, asap.ElasticRod])
+def test_a_plants_rest_is_its_own_read_only_copy(plant):
+    r = asap.straight_rod(10, 1.0)
+    rod = plant(r, [0, 9])
+    r *= 3  # the caller's array changes; the plant's rest must not
+    rod.reset()
+    np.testing.assert_array_equal(rod.rest, asap.straight_rod(10, 1.0))
+    np.testing.assert_array_equal(rod.shape, asap.straight_rod(10, 1.0))
+    assert not rod.rest.flags.writeable
+    if hasattr(rod, "energy"):
+        assert rod.energy() == 0.0
+
+
+def test_a_controllers_rest_is_its_own_read_only_copy():
+    r = asap.straight_rod(12, 1.0)
+    ctrl = asap.ShapeController(r, [5], gripped=[0, 11])
+    v0 = ctrl.velocity(r[[5]] + 0.01, r[[5]])
+    r *= 3
+    np.testing.assert_array_equal(ctrl.rest, asap.straight_rod(12, 1.0))
+    assert not ctrl.rest.flags.writeable
+    np.testing.assert_array_equal(
+        ctrl.velocity(asap.straight_rod(12, 1.0)[[5]] + 0.01, r[[5]] / 3), v0
+    )
+
+
+def test_simulate_keeps_a_read_only_copy_of_the_target():
+    c = asap.straight_rod(12, 1.0)
+    target = c[[5]] + [[0.0, 0.02]]
+    rec = asap.simulate(
+        asap.ShapeController(c, [5], gripped=[0, 11]), asap.ARAPRod(c, [0, 11]), target, steps=5
+    )
+    kept = rec.targets.copy()
+    target += 5.0
+    np.testing.assert_array_equal(rec.targets, kept)
+    assert not rec.targets.flags.writeable
+
+
+def test_a_stored_measurement_is_not_the_callers_array():
+    # Broyden keeps the previous measurement: editing the caller's arrays must not change it
+    c = asap.straight_rod(12, 1.0)
+    ctrl = asap.make_controller("broyden", c, [5], asap.Rig.both_ends(12))
+    shape, state = c.copy(), c[[0, 11]].copy()
+    ctrl.observe(shape, state)
+    J0 = ctrl.jacobian().copy()
+    ctrl.observe(shape, state)  # no motion: no update
+    shape += 1.0
+    state += 1.0
+    ctrl.observe(c, c[[0, 11]])  # the same values as stored: still no update
+    np.testing.assert_array_equal(ctrl.jacobian(), J0)
+
+
+# ---- numeric inputs of the loop: complex, masked, fractional --------------------------------
+
+
+def _loop():
+    c = asap.straight_rod(12, 1.0)
+    return c, asap.ShapeController(c, [5], gripped=[0, 11]), asap.ARAPRod(c, [0, 11])
+
+
+@pytest.mark.parametrize(
+    "target, word",
+    [
+        (lambda c: c[[5]] + 1e-3j, "target has complex entries"),
+        (lambda c: np.ma.masked_array(c[[5]], mask=[[True, False]]), "target is a masked array"),
+        (lambda c: "far", "target must be an array"),
+        (lambda c: None, "target must be an array"),
+        (lambda c: np.zeros((2, 2)), "targets q_sd must hold 1 points"),
+    ],
+    ids=["complex", "masked", "string", "None", "two rows"],
+)
+def test_simulate_refuses_a_bad_target_by_name(target, word):
+    c, ctrl, plant = _loop()
+    with pytest.raises(ValueError, match=word):
+        asap.simulate(ctrl, plant, target(c), steps=2)
+
+
+def test_a_pose_target_that_is_complex_or_masked_is_refused():
+    c = asap.straight_rod(12, 1.0)
+    ctrl = asap.ShapeController(c, [5, 6], gripped=[0, 11], feature="pose")
+    with pytest.raises(ValueError, match="pose target has complex entries"):
+        ctrl.error(c[[5, 6]], [0.5, 0.0, 1j])
+    with pytest.raises(ValueError, match="pose target is a masked array"):
+        ctrl.error(c[[5, 6]], np.ma.masked_array([0.5, 0.0, 0.0], mask=[0, 1, 0]))
+
+
+# ---- check_pinned: free of units and of where the rod lies (case 5) ---------------------------
+
+
+@pytest.mark.parametrize(
+    "scale, offset",
+    [(1.0, 1e5), (1e9, 0.0), (1e-9, 0.0), (1e-12, 0.0), (1e12, 0.0), (1e12, 1e14), (1e-9, 1e-4)],
+    ids=["1 m at 1e5 m", "in nanometres", "1 nm", "1 pm", "1e12 m", "1e12 m far", "1 nm at 0.1 mm"],
+)
+def test_check_pinned_is_free_of_units_and_offset(scale, offset):
+    c = scale * ARC + offset
+    asap.check_pinned(c, [0, N - 1])  # two distinct nodes pin the shape at any scale
+    asap.ShapeController(c, [3], gripped=[0, N - 1])
+    asap.ARAPRod(c, [0, N - 1])
+    with pytest.raises(ValueError, match="do not pin"):
+        asap.check_pinned(c, [3])
+    # two nodes at one rest place do not pin it, at any scale or offset; a third one does
+    loop = scale * LOOP + offset
+    with pytest.raises(ValueError, match="do not pin"):
+        asap.check_pinned(loop, [0, 4])
+    asap.check_pinned(loop, [0, 1, 4])
+
+
+# ---- the loop names what is wrong: sizes differ, the loop diverged (case 6) ------------------
+
+
+def test_simulate_with_a_plant_of_another_size_says_so():
+    c, ctrl, _ = _loop()
+    other = asap.ARAPRod(asap.straight_rod(15, 1.0), [0, 11])
+    with pytest.raises(ValueError, match="rod of 12 nodes but the plant has 15"):
+        asap.simulate(ctrl, other, c[[5]] + 0.01, steps=3)
+
+
+@pytest.mark.parametrize("plant", [asap.ASAPRod, asap.ARAPRod, asap.ElasticRod])
+@pytest.mark.parametrize("gain, at", [(2000.0, 2), (50.0, 28)], ids=["k dt = 100", "k dt = 2.5"])
+def test_an_unstable_loop_says_it_diverged_with_the_step_and_gain_dt(plant, gain, at):
+    c = asap.straight_rod(12, 1.0)
+    ctrl = asap.ShapeController(c, [5], gripped=[0, 11], gain=gain)
+    with pytest.raises(asap.LoopDiverged) as info:
+        asap.simulate(ctrl, plant(c, [0, 11]), c[[5]] + [[0.0, 0.01]], dt=0.05, steps=400)
+    msg = str(info.value)
+    assert f"diverged at step {at}" in msg
+    assert f"gain * dt = {gain * 0.05:.3g}" in msg and "lower the gain or dt" in msg
+    assert "constrained_positions" not in msg  # no internal name
+
+
+# ---- wrong types name the argument (case 7) --------------------------------------------------
+
+C12 = asap.straight_rod(12, 1.0)
+
+TYPE_CASES = {
+    "straight_rod length None": (lambda: asap.straight_rod(5, None), "length"),
+    "straight_rod n string": (lambda: asap.straight_rod("5", 1.0), "number of nodes n"),
+    "gripper_jacobian array": (lambda: asap.gripper_jacobian(np.array([0.1, 0.2]), 1.0), "beta"),
+    "gripper_jacobian length string": (lambda: asap.gripper_jacobian(0.1, "a"), "grip_length"),
+    "string gain": (
+        lambda: asap.ShapeController(C12, [5], gripped=[0, 11], gain="fast"),
+        "gain",
+    ),
+    "unknown feature": (
+        lambda: asap.ShapeController(C12, [5], gripped=[0, 11], feature="foggy"),
+        "feature must be",
+    ),
+    "unknown controller": (
+        lambda: asap.make_controller("foggy", C12, [5], asap.Rig.both_ends(12)),
+        "unknown controller 'foggy'",
+    ),
+    "pose of coinciding servoed nodes": (
+        lambda: asap.ShapeController(C12, [5, 6], gripped=[0, 11], feature="pose").velocity(
+            [[1, 1], [1, 1]], [0, 0, 0]
+        ),
+        "two servoed nodes",
+    ),
+    "Rig.both_ends string": (lambda: asap.Rig.both_ends("foggy"), "n \\(the number of nodes"),
+    "Rig.pose_ends None": (lambda: asap.Rig.pose_ends(None), "n \\(the number of nodes"),
+    "Rig.clamped 2.5": (lambda: asap.Rig.clamped(2.5), "n \\(the number of nodes"),
+    "Rig.ring string count": (lambda: asap.Rig.ring(10, count="a"), "count"),
+    "Rig.ring no gripper": (lambda: asap.Rig.ring(10, count=0), "count"),
+    "Rig closed string": (lambda: asap.Rig(gripped=[0, 5], closed="no"), "closed"),
+    "controller closed string": (
+        lambda: asap.ShapeController(C12, [5], gripped=[0, 11], closed="no"),
+        "closed",
+    ),
+    "wrap_angle string": (lambda: asap.wrap_angle("a"), "angles to wrap"),
+    "wrap_angle None": (lambda: asap.wrap_angle(None), "angles to wrap"),
+    "wrap_angle complex": (lambda: asap.wrap_angle(1j), "angles to wrap"),
+    "gripper_pose None": (lambda: asap.gripper_pose(None, [1, 1]), "g1"),
+    "gripper_pose three numbers": (lambda: asap.gripper_pose([1, 1], [1, 2, 3]), "g2"),
+    "point_pose complex": (lambda: asap.point_pose([0, 1j], [1, 1]), "q_i"),
+    "point_pose_jacobian string": (lambda: asap.point_pose_jacobian([0, 0], "ab"), "q_j"),
+    "gripped_nodes_from_pose string": (lambda: asap.gripped_nodes_from_pose("abc", 1.0), "pose"),
+    "gripped_nodes_from_pose complex": (
+        lambda: asap.gripped_nodes_from_pose([0, 0, 1j], 1.0),
+        "pose",
+    ),
+    "gripped_nodes_from_pose length None": (
+        lambda: asap.gripped_nodes_from_pose([0, 0, 0], None),
+        "grip_length",
+    ),
+    "simulate a string plant": (
+        lambda: asap.simulate(asap.ShapeController(C12, [5], gripped=[0, 11]), "rod", C12[[5]]),
+        "plant must be a simulated rod",
+    ),
+    "simulate a string controller": (
+        lambda: asap.simulate("ctrl", asap.ARAPRod(C12, [0, 11]), C12[[5]]),
+        "controller must be a shape controller",
+    ),
+    "simulate settings a dict": (
+        lambda: asap.simulate(
+            asap.ShapeController(C12, [5], gripped=[0, 11]),
+            asap.ARAPRod(C12, [0, 11]),
+            C12[[5]],
+            {},
+        ),
+        "settings must be an asap.LoopSettings",
+    ),
+}
+
+
+@pytest.mark.parametrize("make, word", list(TYPE_CASES.values()), ids=list(TYPE_CASES))
+def test_a_wrong_type_names_the_argument(make, word):
+    with pytest.raises(ValueError, match=word) as info:
+        make()
+    assert len(str(info.value).split()) >= 4, str(info.value)

@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_points
+from .._checks import as_array, as_points, frozen
 from ..control.law import limit_command
+from ..geometry import rod_length
 from ..rig import Rig
 from .record import Record
 from .settings import LoopSettings
@@ -24,7 +25,31 @@ __all__ = ["LoopDiverged", "Sensor", "limit_strain", "simulate"]
 
 
 class LoopDiverged(RuntimeError):
-    """The closed loop produced a non-finite command or gripper state."""
+    """The closed loop ran away: a non-finite command or gripper state, or grippers
+    commanded farther than :data:`DIVERGED` times the rod's length (plus the initial error)
+    from where they started."""
+
+
+#: the grippers commanded this many rod lengths (plus the initial error) away: the loop diverged
+DIVERGED = 1e3
+
+
+def _largest_gain(controller) -> float:
+    """The largest gain (modulus of an eigenvalue of the gain matrix), NaN if unknown."""
+    try:
+        return float(np.abs(np.linalg.eigvals(np.atleast_2d(controller.gain))).max())
+    except (AttributeError, TypeError, ValueError, np.linalg.LinAlgError):
+        return float("nan")
+
+
+def _diverged(controller, step: int, what: str, e, dt: float) -> LoopDiverged:
+    k = _largest_gain(controller)
+    return LoopDiverged(
+        f"the loop diverged at step {step}: {what} (|e| = {np.linalg.norm(e):.3g}). The discrete "
+        f"loop is unstable when gain * dt >= 2; here the largest gain is {k:.3g} and "
+        f"dt = {dt:g}, so gain * dt = {k * dt:.3g}: lower the gain or dt, or set max_speed to "
+        "bound the command"
+    )
 
 
 class Sensor:
@@ -116,11 +141,14 @@ def simulate(
     Raises
     ------
     ValueError
-        If the controller and the plant do not fit together (sizes, nodes) or
-        the target is malformed.
+        If the controller or the plant is of the wrong kind, they do not fit
+        together (sizes, nodes) or the target is malformed (it is copied, so a
+        later change to the caller's array does not reach the run).
     LoopDiverged
-        If a command or the gripper state becomes non-finite (an unstable gain:
-        reduce ``gain * dt`` below 2).
+        If a command or the gripper state becomes non-finite, or a gripper is
+        commanded more than :data:`DIVERGED` times the rod's length plus the
+        initial error from where it started (an unstable gain: reduce
+        ``gain * dt`` below 2); the message gives the step and ``gain * dt``.
 
     Examples
     --------
@@ -139,6 +167,18 @@ def simulate(
         raise ValueError(f"settings must be an asap.LoopSettings, got {type(settings).__name__}")
     if overrides:
         settings = settings.replace(**overrides)
+    for attr in ("rig", "rest", "servoed", "error", "velocity", "observe"):
+        if not hasattr(controller, attr):
+            raise ValueError(
+                "controller must be a shape controller (asap.ShapeController or "
+                f"asap.make_controller), got {type(controller).__name__}: it has no {attr!r}"
+            )
+    for attr in ("n", "constrained", "shape", "equilibrium", "scales", "length"):
+        if not hasattr(plant, attr):
+            raise ValueError(
+                "plant must be a simulated rod (asap.ASAPRod, ARAPRod, ElasticRod, ...), got "
+                f"{type(plant).__name__}: it has no {attr!r}"
+            )
     rig: Rig = controller.rig
     if len(controller.rest) != plant.n:
         raise ValueError(
@@ -146,6 +186,12 @@ def simulate(
             f"has {plant.n}: build both from the same rest shape"
         )
     perm = rig.order_for(plant.constrained)
+    # a read-only copy (the caller may change theirs), checked once against the feature
+    tgt = as_array(target, "target")
+    features = getattr(controller, "features", None)
+    if features is not None:
+        features.check_target(tgt)
+    frozen(tgt)
     dt, tol, steps = settings.dt, settings.tol, settings.steps
     sensor = Sensor(settings)
 
@@ -162,7 +208,9 @@ def simulate(
     limit = (
         np.inf if settings.max_strain is None else (1.0 + settings.max_strain) * plant.rest_length()
     )
-    tgt = np.asarray(target, dtype=float)
+    start = state[:, :2].copy()
+    e0 = float(np.linalg.norm(controller.error(q[servoed], tgt)))
+    far = DIVERGED * (float(rod_length(controller.rest, rig.closed)) + e0)
 
     def place(st):
         placed = rig.place(st, anchors, lengths)
@@ -201,11 +249,18 @@ def simulate(
         cond.append(float(getattr(controller, "last_condition", np.nan)))
         v = limit_command(v, settings.max_speed, settings.max_rate)
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(state + dt * v))):
-            raise LoopDiverged(
-                f"the loop diverged at step {len(vels)}: the command or the gripper state is no "
-                f"longer finite (|e| = {np.linalg.norm(e):.3g}). A gain k with k * dt >= 2 makes "
-                f"the discrete loop unstable; here dt = {dt:g}: lower the gain or dt, or set "
-                "max_speed to bound the command"
+            raise _diverged(
+                controller, len(vels), "the command or the gripper state is no longer finite", e, dt
+            )
+        moved_by = float(np.hypot(*(state[:, :2] + dt * v[:, :2] - start).T).max())
+        if moved_by > far:
+            raise _diverged(
+                controller,
+                len(vels),
+                f"a gripper was commanded {moved_by:.3g} m from where it started, more than "
+                f"{DIVERGED:g} times the rod's length plus the initial error ({far:.3g} m)",
+                e,
+                dt,
             )
         q_prev = q
         if settings.max_strain is None:

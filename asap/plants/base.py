@@ -14,7 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_nodes, as_points, as_rest, frozen
+from .._checks import as_flag, as_nodes, as_points, as_rest, frozen
 from ..geometry import rod_length
 from ..model import check_pinned, triad_scales
 from ..rig import Rig
@@ -32,11 +32,7 @@ class PlantError(RuntimeError):
     """
 
 
-def _as_flag(x: object, name: str) -> bool:
-    """``x`` as a bool; anything but a bool (or numpy bool) is refused with a ValueError."""
-    if not isinstance(x, (bool, np.bool_)):
-        raise ValueError(f"{name} must be True or False, got {x!r}")
-    return bool(x)
+_as_flag = as_flag  # the plants' name for it
 
 
 @runtime_checkable
