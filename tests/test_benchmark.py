@@ -244,6 +244,55 @@ def test_a_stretchy_rod_makes_generate_tasks_give_up_with_the_reasons():
     assert sum(why.values()) == 50  # every draw accounted for
 
 
+def test_a_short_rod_makes_generate_tasks_give_up_and_say_why():
+    # length = 1 mm: the gripper moves, drawn in metres, never fit; it used to redraw forever
+    with pytest.raises(ValueError) as info:
+        B.generate_tasks(1, "arap", settings=B.Settings(length=1e-3))
+    msg = str(info.value)
+    assert "arap task 0" in msg and "length=0.001" in msg
+    assert "a length of 0.001 m is too short" in msg
+    assert "stiffer" not in msg  # no strain was at fault
+    import asap.benchmark.tasks as T
+
+    assert sum(rejections(msg).values()) == T.MAX_DRAWS_PER_TASK
+
+
+@pytest.mark.parametrize(
+    "kw, word",
+    [
+        (dict(count=2.5), "count \\(the number of tasks\\) must be a whole number"),
+        (dict(count="3"), "count \\(the number of tasks\\) must be an integer"),
+        (dict(count=-1), "count \\(the number of tasks\\) must be >= 0"),
+        (dict(seed=1.5), "seed must be a whole number"),
+        (dict(settings={}), "settings must be an asap.benchmark.Settings"),
+        (dict(families="hard"), "families must be a tuple of family names"),
+    ],
+)
+def test_generate_tasks_names_a_bad_argument(kw, word):
+    args = {"count": 1, "plant": "arap", **kw}
+    with pytest.raises(ValueError, match=word):
+        B.generate_tasks(**args)
+
+
+@pytest.mark.parametrize(
+    "kw, word",
+    [
+        (dict(n=2), "Settings n"),
+        (dict(n=40.0), "Settings n"),
+        (dict(n="40"), "Settings n"),
+        (dict(length=-1.0), "Settings length"),
+        (dict(length=np.inf), "Settings length"),
+        (dict(gain=0.0), "Settings gain"),
+        (dict(EA="4e5"), "Settings EA"),
+        (dict(EI=1j), "Settings EI"),
+        (dict(loop={}), "Settings loop"),
+    ],
+)
+def test_settings_name_a_bad_field(kw, word):
+    with pytest.raises(ValueError, match=word):
+        B.Settings(**kw)
+
+
 def test_the_draw_cap_counts_the_draws_of_one_task(monkeypatch):
     import asap.benchmark.tasks as T
 

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 from numpy.typing import NDArray
 
+from .._checks import as_count, as_positive
 from ..geometry import arc_rod, edge_strain, imperfect_rest
 from ..loop import LoopSettings
 from ..plants import ARAPRod, ElasticRod, PlantError
@@ -96,6 +97,12 @@ class Settings:
         Stretching [N] and bending [N m^2] stiffness of the elastic rod.
     loop
         The closed loop's settings (the sensing condition of a run is applied on top).
+
+    Raises
+    ------
+    ValueError
+        If ``n`` is not a whole number of at least 3, a length, gain or stiffness is
+        not a positive finite number, or ``loop`` is not an :class:`asap.LoopSettings`.
     """
 
     n: int = 40
@@ -104,6 +111,15 @@ class Settings:
     EA: float = 4e5
     EI: float = 1.0
     loop: LoopSettings = field(default_factory=_default_loop)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n", as_count(self.n, "Settings n (nodes of a rod)", minimum=3))
+        for name in ("length", "gain", "EA", "EI"):
+            object.__setattr__(self, name, as_positive(getattr(self, name), f"Settings {name}"))
+        if not isinstance(self.loop, LoopSettings):
+            raise ValueError(
+                f"Settings loop must be an asap.LoopSettings, got {type(self.loop).__name__}"
+            )
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -303,10 +319,19 @@ def generate_tasks(
     Raises
     ------
     ValueError
-        For an unknown plant, family or split, or if the settings make acceptable
+        For a count or seed that is not a whole number, settings that are not a
+        :class:`Settings`, an unknown plant, family or split, or if the settings make acceptable
         tasks too rare: :data:`MAX_DRAWS_PER_TASK` draws in a row rejected (the
         message names the plant, the family and how many draws each check rejected).
     """
+    count = as_count(count, "count (the number of tasks)")
+    as_count(seed, "seed")
+    if not isinstance(settings, Settings):
+        raise ValueError(
+            f"settings must be an asap.benchmark.Settings, got {type(settings).__name__}"
+        )
+    if isinstance(families, str):
+        raise ValueError(f"families must be a tuple of family names, got the string {families!r}")
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r}: use one of {', '.join(PLANTS)}")
     if split not in ("tuning", "test"):
@@ -327,13 +352,23 @@ def generate_tasks(
         family = families[len(tasks) % len(families)]
         draws += 1
         if draws > MAX_DRAWS_PER_TASK:
-            why = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items(), key=lambda kv: -kv[1]))
+            ranked = sorted(rejected.items(), key=lambda kv: -kv[1])
+            why = ", ".join(f"{k} {v}" for k, v in ranked)
+            hints = []
+            if settings.length < 0.5:  # the moves are metres: a short rod cannot follow them
+                hints.append(
+                    "the gripper moves are drawn in metres (up to 0.25 m) for rods of about "
+                    f"1 m: a length of {settings.length} m is too short for them"
+                )
+            if "strain above the cap" in rejected or not hints:
+                hints.append("a stiffer (larger EA) or finer rod helps")
+            hint = "; ".join(hints)
             raise ValueError(
                 f"generate_tasks gave up on {plant} task {len(tasks)} (family {family!r}): all "
                 f"MAX_DRAWS_PER_TASK = {MAX_DRAWS_PER_TASK} draws were rejected ({why}); a goal "
                 f"shape may strain an edge by at most MAX_TASK_STRAIN = {MAX_TASK_STRAIN:.1%} and "
                 f"the drive must settle. Settings: n={n}, length={settings.length}, "
-                f"EA={settings.EA}, EI={settings.EI}; a stiffer (larger EA) or finer rod helps"
+                f"EA={settings.EA}, EI={settings.EI}; {hint}"
             )
         curvature = 0.0 if rng.random() < 0.5 else float(rng.uniform(-2.0, 2.0))
         gripped, grippers, anchored, pool = _grasp(family, n)
