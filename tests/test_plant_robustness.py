@@ -240,6 +240,67 @@ def test_elastic_equilibrium_under_gravity_is_free_of_units_and_place(seed, lam,
     assert np.abs(lam * q + t - q2).max() / lam < 1e-8
 
 
+def servo_run(c, rig, servoed, target, lam, steps):
+    """A closed-loop run on the ARAP rod, its tolerance in the problem's units."""
+    ctrl = asap.ShapeController(c, servoed, rig)
+    return asap.simulate(ctrl, asap.ARAPRod(c, rig), target, dt=0.1, steps=steps, tol=1e-4 * lam)
+
+
+def servo_problem(seed: int, pose: bool):
+    """A curved rod of length 1, end grippers, two servoed nodes and a reachable target."""
+    n = 16
+    c = curved(n, seed)
+    rig = asap.Rig.pose_ends(n) if pose else asap.Rig.both_ends(n)
+    servoed = [5, 10]
+    rng = np.random.default_rng(seed + 3)
+    reach = [0.05, 0.05, 0.2] if pose else [0.05, 0.05]
+    goal = rig.state(c) + rng.uniform(-1.0, 1.0, (2, rig.gripper_dof)) * reach
+    return c, rig, servoed, asap.ARAPRod(c, rig).equilibrium(rig.positions(goal, c))[servoed]
+
+
+@settings(max_examples=8)
+@given(seed=seeds, theta=angles, lam=scales, shift=shifts)
+def test_a_closed_loop_run_is_free_of_units_place_and_orientation(seed, theta, lam, shift):
+    # law (11), position grippers: the moved run is the same run, step for step, and
+    # succeeds exactly when the original does (a budget both may or may not meet)
+    c, rig, servoed, target = servo_problem(seed, pose=False)
+    rec = servo_run(c, rig, servoed, target, 1.0, 150)
+    t = np.asarray(shift) * lam  # up to 1e4 rod lengths
+    moved = servo_run(
+        similar(c, theta, lam, t), rig, servoed, similar(target, theta, lam, t), lam, 150
+    )
+    assert moved.converged == rec.converged and moved.steps == rec.steps
+    np.testing.assert_allclose(
+        moved.error_norm / lam, rec.error_norm, atol=1e-7 * rec.error_norm[0]
+    )
+    np.testing.assert_allclose(
+        similar(rec.shapes[-1], theta, lam, t), moved.shapes[-1], rtol=0, atol=1e-7 * lam
+    )
+
+
+@settings(max_examples=6)
+@given(seed=seeds, theta=angles, lam=scales, shift=shifts)
+def test_a_pose_gripper_run_succeeds_whatever_the_units_place_and_orientation(
+    seed, theta, lam, shift
+):
+    # law (13), two pose grippers (6 commands, 4 features): a rigid motion gives the same
+    # run step for step; a change of units gives another run (the minimum-norm J_sp^+
+    # weighs m/s against rad/s), but it succeeds as the original does
+    c, rig, servoed, target = servo_problem(seed, pose=True)
+    rec = servo_run(c, rig, servoed, target, 1.0, 300)
+    t = np.asarray(shift)
+    rigid = servo_run(
+        similar(c, theta, 1.0, t), rig, servoed, similar(target, theta, 1.0, t), 1.0, 300
+    )
+    assert rigid.converged == rec.converged and rigid.steps == rec.steps
+    np.testing.assert_allclose(rigid.error_norm, rec.error_norm, atol=1e-7 * rec.error_norm[0])
+    t = t * lam
+    scaled = servo_run(
+        similar(c, theta, lam, t), rig, servoed, similar(target, theta, lam, t), lam, 300
+    )
+    assert rec.converged and scaled.converged
+
+
 def test_far_away_arap_rod_gives_the_same_shape():
     # the issue's case: one problem shifted by 100 m .. 5 km (a gently curved rest, so no
     # exactly symmetric buckling decides the answer)
