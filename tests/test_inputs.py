@@ -128,6 +128,32 @@ CASES = {
     "NaN gripped node": (lambda: asap.gripper_pose([1, np.nan], [1, 1]), "NaN"),
     "NaN rod length": (lambda: asap.straight_rod(5, np.nan), "length"),
     "NaN rod angle": (lambda: asap.straight_rod(5, 1.0, angle=np.inf), "angle"),
+    # ---- complex and masked arrays: refused, not cast with a warning (case 4) -----------
+    "complex rest": (lambda: asap.asap_matrix(C + 1e-3j), "rest shape has complex entries"),
+    "complex rest (plant)": (lambda: asap.ARAPRod(C + 1e-3j, [0, 7]), "rest shape has complex"),
+    "complex q_s": (lambda: law11().velocity(ARC[[3]] + 1j, ARC[[3]]), "q_s has complex"),
+    "complex plant positions": (
+        lambda: asap.ARAPRod(ARC, [0, 7]).equilibrium(ARC[[0, 7]] + 1j),
+        "constrained_positions has complex",
+    ),
+    "complex gain": (
+        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=1 + 1j),
+        "gain must be a positive",
+    ),
+    "masked rest": (
+        lambda: asap.ShapeController(np.ma.masked_array(ARC, mask=ARC < 0.1), [3], gripped=[0, 7]),
+        "rest shape is a masked array",
+    ),
+    "masked q_s": (
+        lambda: law11().velocity(np.ma.masked_array(ARC[[3]], mask=[[1, 0]]), ARC[[3]]),
+        "q_s is a masked array",
+    ),
+    "masked plant positions": (
+        lambda: asap.ARAPRod(ARC, [0, 7]).equilibrium(
+            np.ma.masked_array(ARC[[0, 7]], mask=[[1, 0], [0, 0]])
+        ),
+        "constrained_positions is a masked array",
+    ),
     # ---- too few nodes ----------------------------------------------------------
     "straight rod of 2 nodes": (lambda: asap.straight_rod(2, 1.0), "at least 3 nodes"),
     "straight rod of 2.5 nodes": (lambda: asap.straight_rod(2.5, 1.0), "integer"),

@@ -45,8 +45,17 @@ def test_defaults_replace_and_round_trip():
     ],
 )
 def test_bad_values_name_the_setting(field, value, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ValueError, match=message) as info:
         asap.LoopSettings(**{field: value})
+    assert field in str(info.value)
+    with pytest.raises(ValueError, match=message):  # the same check through simulate
+        rest = asap.straight_rod(8, 1.0)
+        asap.simulate(
+            asap.ShapeController(rest, [4], gripped=[0, 7]),
+            asap.ARAPRod(rest, [0, 7]),
+            rest[[4]],
+            **{field: value},
+        )
 
 
 def test_simulate_takes_settings_or_overrides():
