@@ -35,6 +35,7 @@ parts:
     chapters:
       - file: notebooks/09_where_it_works         # when a constant Jacobian converges
       - file: notebooks/10_other_claims           # n, the rod's length, rings (Sect. V-B)
+      - file: notebooks/11_grasp_selection        # where to grip (the paper's future work)
       - file: notebooks/12_benchmark              # seven Jacobians, three rods
 
   - caption: Back matter
