@@ -210,7 +210,7 @@ def score_grasps(
     points : int, optional
         Points of the path report.
     max_strain : float, optional
-        Largest edge strain at the targets of a usable grasp (:data:`MAX_STRAIN`).
+        Largest edge strain at the targets of a usable grasp (``MAX_STRAIN``).
 
     Returns
     -------
@@ -342,7 +342,7 @@ def choose_grasp(
         How many of the best coarse candidates are refined: with their neighbours
         (each node moved by up to ``stride // 2``) scored in full.
     max_strain : float, optional
-        Largest edge strain at the targets of a usable grasp (:data:`MAX_STRAIN`).
+        Largest edge strain at the targets of a usable grasp (``MAX_STRAIN``).
     loop : LoopSettings or None, optional
         The closed loop run on the ARAP model of the ``keep`` best-scored grasps
         (:func:`model_loop_reaches`); ``None`` skips it (the best score wins).

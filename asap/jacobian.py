@@ -149,7 +149,7 @@ def servo_jacobian(
         If ``model`` is not an ASAPModel (a plain matrix goes to
         :func:`schur_servo_jacobian`), node lists are invalid, the gripped
         nodes do not pin the shape (e.g. one gripped node and no anchor), or
-        the dense output alone would exceed :data:`MAX_JACOBIAN_BYTES`
+        the dense output alone would exceed ``MAX_JACOBIAN_BYTES``
         (everything else is O(n) in memory).
 
     Examples
@@ -204,7 +204,7 @@ def schur_servo_jacobian(
     ValueError
         If A is not square, symmetric and finite, node lists are invalid, more
         than :data:`MAX_SCHUR_SERVOED` coordinates are servoed, the dense block
-        ``A_ff^-1 [A_fs A_fg]`` would exceed :data:`MAX_SCHUR_BYTES` (refused
+        ``A_ff^-1 [A_fs A_fg]`` would exceed ``MAX_SCHUR_BYTES`` (refused
         before anything is built), or the Schur complement is (numerically)
         singular.
     """
@@ -369,7 +369,7 @@ def _from_schur(M: sp.csr_matrix, g, s, f) -> np.ndarray:
 
 
 def _check_output_size(ns: int, ng: int) -> None:
-    """Refuse a Jacobian whose dense ``ns x ng`` array alone exceeds :data:`MAX_JACOBIAN_BYTES`."""
+    """Refuse a Jacobian whose dense ``ns x ng`` array alone exceeds ``MAX_JACOBIAN_BYTES``."""
     need = 8 * ns * ng
     if need > MAX_JACOBIAN_BYTES:
         raise ValueError(

@@ -276,7 +276,7 @@ def run_suite(
     :func:`asap.benchmark.write_results` stores; its ``machine`` entry lists the
     environments (Python, NumPy, SciPy, BLAS threads) of the processes that ran.
 
-    The runs go through :class:`asap.benchmark.runner.Runner`: ``workers=1`` runs
+    The runs go through ``asap.benchmark.runner.Runner``: ``workers=1`` runs
     them in this process, more workers on a local Dask cluster, and ``scheduler`` on
     an existing one; every run is seeded by its task and condition, so the results
     do not depend on where it ran.
@@ -308,8 +308,8 @@ def run_suite(
     ------
     ValueError
         If ``workers`` or ``scheduler`` is bad, or both are given.
-    asap.benchmark.runner.JobError
-        If a run fails.
+    RuntimeError
+        If a run fails (``asap.benchmark.runner.JobError``, a RuntimeError).
     """
     say = log or (lambda _msg: None)
     runner = Runner(workers, scheduler, progress=log is not None)  # checks the arguments first

@@ -126,7 +126,7 @@ def _run(task: GraspTask, rig: Rig, loop: LoopSettings) -> dict:
 
 
 def evaluate(task: GraspTask, loop: LoopSettings = LOOP, **choose_kw) -> dict:
-    """Choose a grasp for ``task`` offline and run the four grasps of :data:`GRASPS` in closed loop.
+    """Choose a grasp for ``task`` offline and run the four grasps of ``GRASPS`` in closed loop.
 
     Returns the task's fields with ``chosen`` (the chosen nodes, or ``None`` and
     ``chosen_error``), ``choose_time_s`` (seconds :func:`asap.choose_grasp` took,

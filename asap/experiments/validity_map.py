@@ -146,7 +146,7 @@ def make_plant(kind: str, rest: NDArray[np.float64], rig: Rig):
 
 
 def goal_state(setup: Setup | str, u: float, v: float) -> NDArray[np.float64]:
-    """The grippers' goal for the map point ``(u, v)`` of a set-up (its :attr:`Setup.axes`).
+    """The grippers' goal for the map point ``(u, v)`` of a set-up (its ``Setup.axes``).
 
     ``ends`` and ``interior``: the second gripper moves by ``(u, v)``; ``clamp``:
     the pose gripper turns by ``u`` and moves by ``v`` sideways (and 0.1 m towards

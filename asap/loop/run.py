@@ -26,7 +26,7 @@ __all__ = ["LoopDiverged", "Sensor", "limit_strain", "simulate"]
 
 class LoopDiverged(RuntimeError):
     """The closed loop ran away: a non-finite command or gripper state, or grippers
-    commanded farther than :data:`DIVERGED` times the rod's length (plus the initial error)
+    commanded farther than ``DIVERGED`` times the rod's length (plus the initial error)
     from where they started."""
 
 
@@ -146,7 +146,7 @@ def simulate(
         later change to the caller's array does not reach the run).
     LoopDiverged
         If a command or the gripper state becomes non-finite, or a gripper is
-        commanded more than :data:`DIVERGED` times the rod's length plus the
+        commanded more than ``DIVERGED`` times the rod's length plus the
         initial error from where it started (an unstable gain: reduce
         ``gain * dt`` below 2); the message gives the step and ``gain * dt``.
 

@@ -560,7 +560,7 @@ class _NewtonPlant(_Plant):
         (eq. (9) applied to the motion of the constrained nodes); Newton
         iterations stop when the largest free-coordinate gradient entry is
         below ``tol`` or below its round-off floor (see
-        :func:`newton_minimise`). If the point reached is a saddle (e.g. a
+        ``newton_minimise``). If the point reached is a saddle (e.g. a
         straight rod compressed exactly along its axis, in equilibrium but
         unstable), the solver steps along the direction of negative curvature
         and continues, so the rod buckles as a real one would. ``iterations``,
