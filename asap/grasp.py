@@ -374,7 +374,8 @@ def choose_grasp(
     >>> rest = asap.straight_rod(30, 1.0)
     >>> rig = asap.Rig(gripped=(6, 24))
     >>> plant = asap.ARAPRod(rest, rig)
-    >>> q = plant.equilibrium(rig.positions(rig.state(rest) + [[0.0, 0.05], [0.0, -0.05]], rest))
+    >>> state = rig.state(rest) + [[0.0, 0.05], [0.0, -0.05]]
+    >>> q = plant.equilibrium(rig.positions(state, rest))
     >>> chosen = asap.choose_grasp(rest, [15], q[[15]], stride=6)
     >>> chosen.law
     11

@@ -40,6 +40,7 @@ __all__ = [
     "rest_shape",
 ]
 
+#: The grasps run on each task: chosen offline, the two ends, the generating one, a random one.
 GRASPS = ("chosen", "ends", "generating", "random")
 #: Seed of the tasks the selection was developed on.
 DEVELOPMENT_SEED = 7

@@ -62,6 +62,7 @@ EA, EI = 4e5, 1.0
 """Stretching [N] and bending [N m^2] stiffness of the elastic rod (the benchmark's)."""
 WEIGHT = 0.5
 """Weight per unit length [N/m] of the elastic rod under gravity: a 1 m cantilever sags by w L^4 / 8 EI = 6 cm."""
+#: The plants of the maps: the ARAP rod, the elastic rod, the elastic rod under its weight.
 PLANTS = ("arap", "elastic", "elastic-gravity")
 MAX_STRAIN = 0.005
 """A target whose goal shape strains an edge by more than this is not a shape-servoing task (as in the benchmark)."""
