@@ -156,6 +156,30 @@ _WATCH_PLOT = """(output) => {
 }"""
 
 
+#: how long the page must stay still before a control is moved, and how often it is looked at [s]
+SETTLE, POLL = 1.0, 0.25
+
+
+def _settled(page, handle, output) -> None:
+    """Wait until ``handle`` has not moved and the plot in ``output`` has not changed for
+    :data:`SETTLE` seconds.
+
+    After "run all" JupyterLab is still drawing outputs (images decode, cells above change
+    height); a pointer pressed at where the handle was a moment ago misses it, and a plot
+    drawn late by the first run would look like the answer to the move.
+    """
+    look = "(o) => { const i = o.querySelector('img'); return i ? i.src : null; }"
+    last, still = None, 0.0
+    deadline = time.monotonic() + START_TIMEOUT
+    while still < SETTLE:
+        if time.monotonic() > deadline:
+            pytest.fail(f"the page did not settle within {START_TIMEOUT:.0f} s")
+        now = (handle.bounding_box(), output.evaluate(look))
+        still = still + POLL if now == last and now[0] is not None else 0.0
+        last = now
+        time.sleep(POLL)
+
+
 def _drag(page, handle, dx: float) -> None:
     box = handle.bounding_box()
     x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
@@ -168,15 +192,18 @@ def _drag(page, handle, dx: float) -> None:
 def move(page, output, control, dx: float | None = None) -> tuple[float, str, str]:
     """Drag the handle of slider ``control`` by ``dx`` pixels (or click ``control``).
 
-    Waits until the image in ``output`` (the widget's plot) is replaced.
+    Waits until the page is still, moves the control, and waits until the image in
+    ``output`` (the widget's plot) is replaced.
     Returns the time from the release of the pointer to the new image [s],
     measured in the page, and the ``src`` of the image before and after.
     """
+    handle = control if dx is None else control.locator(".noUi-handle")
+    _settled(page, handle, output)
     output.evaluate(_WATCH_PLOT)
     if dx is None:
         control.click()
     else:
-        _drag(page, control.locator(".noUi-handle"), dx)
+        _drag(page, handle, dx)
     page.wait_for_function("() => window.__plot.changed !== null", timeout=60_000)
     t = page.evaluate("() => window.__plot")
     return (t["changed"] - t["released"]) / 1e3, t["before"], t["after"]
