@@ -15,6 +15,7 @@ import inspect
 import itertools
 import json
 import re
+import types
 
 import numpy as np
 import pytest
@@ -539,7 +540,10 @@ class SpyRunner:
 
     def __init__(self, workers=None, scheduler=None, progress=True):
         self.batches: list[tuple[str, list]] = []
+        self.costs: list = []
+        self.submitted: list = []
         self.environments = [asap.benchmark.runner.worker_environment() | {"processes": 1}]
+        self.busy_time = 0.0
 
     def __enter__(self):
         return self
@@ -547,10 +551,17 @@ class SpyRunner:
     def __exit__(self, *exc):
         pass
 
-    def map(self, fn, jobs, label="runs"):
+    def map(self, fn, jobs, label="runs", cost=None):
         assert fn is run_module._run
         self.batches.append((label, list(jobs)))
+        self.costs.append(cost)
         return [self.answer(job) for job in jobs]
+
+    def submit(self, fn, job):
+        """Runs ``fn(job)`` at once (the suites are drawn for real)."""
+        self.submitted.append(job)
+        value = fn(job)
+        return types.SimpleNamespace(result=lambda: value)
 
     def answer(self, job):
         return made_up(job)
@@ -663,6 +674,25 @@ def test_run_suite_tunes_on_the_tuning_suite_and_tests_on_the_test_suite(monkeyp
     assert len(payload["results"]) == len(test_jobs) == 12
     assert payload["plants"] == ["arap"] and payload["controllers"] == list(controllers)
     assert payload["tuning_setup"]["tasks"] == 1 and payload["machine"]["workers"]
+    # the suites were drawn as jobs, the tuning suite first; every batch went with a cost
+    assert [(j[0], j[1], j[2], j[4]) for j in spy.submitted] == [
+        (1, "arap", B.TUNING_SEED, "tuning"),
+        (2, "arap", B.TEST_SEED, "test"),
+    ]
+    assert all(c is run_module._cost for c in spy.costs)
+    assert payload["compute_time_s"] == spy.busy_time
+
+
+def test_the_cost_estimate_sends_the_slow_runs_first():
+    def job(plant, controller, family="line-ends", steps=None):
+        task = B.Task(0, plant, family, 0.0, [10], [0, N - 1], None, [], [], [], "test")
+        return (task, controller, "clean", {}, B.SETTINGS, steps)
+
+    cost = run_module._cost
+    assert cost(job("mujoco", "oracle")) > cost(job("mujoco", "asap")) > cost(job("arap", "asap"))
+    assert cost(job("elastic", "arap")) > cost(job("elastic", "asap"))
+    assert cost(job("arap", "asap", "hard")) == 2 * cost(job("arap", "asap"))
+    assert cost(job("arap", "asap", steps=300)) == cost(job("arap", "asap")) / 4  # of 1200
 
 
 def test_run_suite_checks_its_runner_arguments_first():

@@ -125,6 +125,51 @@ def test_a_failing_job_names_its_index_in_process():
     assert "job 2 failed" in str(err)
 
 
+CALLS: list = []
+
+
+def logged_negation(x):
+    CALLS.append(x)
+    return -x
+
+
+def test_a_cost_sends_the_costliest_jobs_first_and_results_stay_in_job_order():
+    CALLS.clear()
+    jobs = [3, 1, 4, 1, 5, 9, 2, 6]
+    with R.Runner(workers=1, progress=False) as r:
+        assert r.map(logged_negation, jobs, cost=lambda x: x) == [-x for x in jobs]
+    assert CALLS == [9, 6, 5, 4, 3, 2, 1, 1]  # costliest first, ties in job order
+    CALLS.clear()
+    assert R.Runner(workers=1, progress=False).map(logged_negation, jobs) == [-x for x in jobs]
+    assert CALLS == jobs  # without a cost: in job order
+
+
+def test_a_failing_job_under_a_cost_names_its_own_index():
+    with pytest.raises(R.JobError) as info:
+        R.Runner(workers=1, progress=False).map(inverse, [1.0, 0.0, 4.0], cost=lambda x: -x)
+    assert info.value.index == 1 and info.value.job == "0.0"
+
+
+@pytest.mark.parametrize("cost", [lambda x: "big", lambda x: float("nan"), lambda x: True, 3])
+def test_a_cost_that_is_not_a_number_is_named(cost):
+    with pytest.raises(ValueError, match="cost"):
+        R.Runner(workers=1, progress=False).map(abs, [1, 2], cost=cost)
+
+
+def test_busy_time_adds_up_the_jobs_and_a_submitted_job_runs_when_asked_in_process():
+    CALLS.clear()
+    with R.Runner(workers=1, progress=False) as r:
+        pending = r.submit(logged_negation, 7)
+        assert CALLS == [] and r.busy_time == 0.0  # without Dask it runs when asked for
+        r.map(slow_square, [(1, 0.05), (2, 0.05)])
+        assert 0.1 <= r.busy_time < 1.0
+        assert pending.result() == -7 and pending.result() == -7 and CALLS == [7]
+    with pytest.raises(R.JobError, match="ZeroDivisionError"):
+        R.Runner(workers=1, progress=False).submit(inverse, 0.0).result()
+    with pytest.raises(ValueError, match="callable"):
+        R.Runner(workers=1, progress=False).submit(42, 0)
+
+
 def test_progress_is_a_line_per_tenth_on_stderr(capsys):
     assert R.map_jobs(abs, list(range(-20, 0)), workers=1, label="rods") == list(range(20, 0, -1))
     err = capsys.readouterr().err.strip().split("\n")
@@ -241,6 +286,21 @@ def test_results_come_back_in_job_order_from_an_existing_cluster(cluster):
     assert env["OPENBLAS_NUM_THREADS"] == env["OMP_NUM_THREADS"] == "1"
     # the runner did not close a cluster it did not start
     assert cluster.status.name == "running" and len(cluster.scheduler_info["workers"]) == 2
+
+
+def test_a_cost_on_the_cluster_reorders_the_work_not_the_results(cluster):
+    jobs = [(i, 0.02 * (i % 3)) for i in range(12)]
+    with R.Runner(scheduler=cluster.scheduler_address, progress=False, chunksize=2) as r:
+        slow = r.submit(slow_square, (5, 0.3))  # runs beside the batch below
+        assert r.map(slow_square, jobs, cost=lambda j: j[1]) == [i * i for i in range(12)]
+        assert slow.result() == 25
+        # the jobs slept 0.24 s and the submitted one 0.3 s, wherever they ran
+        assert 0.54 <= r.busy_time < 5.0
+        with pytest.raises(R.JobError) as info:
+            r.map(inverse, [1.0, 2.0, 0.0, 4.0, 5.0], cost=lambda x: x)
+        assert info.value.index == 2 and info.value.job == "0.0"
+        with pytest.raises(R.JobError, match="ZeroDivisionError"):
+            r.submit(inverse, 0.0).result()
 
 
 @pytest.mark.parametrize("chunksize", [1, 3])

@@ -115,9 +115,14 @@ def results_payload(
     plants: Sequence[str] = PLANTS,
     controllers: Sequence[str] = CONTROLLERS,
     tuning_time_s: float = float("nan"),
+    compute_time_s: float = float("nan"),
 ) -> dict:
     """The JSON object of a results file: settings, the tuning set-up and sweeps, every test run, the
-    headline."""
+    headline.
+
+    ``wall_time_s`` is the whole run's wall time, ``tuning_time_s`` the part until the tuning
+    ended (the suites drawn, the parameters tuned) and ``compute_time_s`` the seconds the jobs
+    computed, summed over the jobs (about the wall time on one worker)."""
     return {
         "settings": settings.to_dict(),
         "success_tol": settings.loop.tol,
@@ -141,6 +146,7 @@ def results_payload(
         },
         "wall_time_s": wall_time_s,
         "tuning_time_s": tuning_time_s,
+        "compute_time_s": compute_time_s,
         "results": results,
         "table": summarise(results),
     }

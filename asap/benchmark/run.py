@@ -12,12 +12,22 @@ import numpy as np
 from ..control import CONTROLLERS, make_controller
 from ..loop import Record, simulate
 from .runner import Runner
-from .tasks import PLANTS, SETTINGS, Settings, Task, make_plant, suites
+from .tasks import (
+    PLANTS,
+    SETTINGS,
+    TEST_SEED,
+    TUNING_SEED,
+    Settings,
+    Task,
+    generate_tasks,
+    make_plant,
+)
 
 __all__ = [
     "CONDITIONS",
     "DEFAULTS",
     "GRIDS",
+    "RUN_COST",
     "TUNING_CONDITIONS",
     "TUNING_STEPS",
     "Result",
@@ -55,6 +65,14 @@ GRIDS: dict[str, dict[str, tuple]] = {
 }
 #: Starting values of the tuning (the defaults of asap.make_controller).
 DEFAULTS = {"gain": 1.0, "k": 5.0, "alpha": 0.5, "min_step": 5e-3}
+#: Rough cost of one loop step [ms] by plant, and the factor of the controllers whose Jacobian
+#: re-solves the plant (the oracle of MuJoCo's rod differences it: 4-6 settles a step) or an ARAP
+#: model; measured on this benchmark's rods. Only the order in which runs are sent uses it.
+RUN_COST = {
+    "plant": {"arap": 0.5, "elastic": 1.8, "mujoco": 1.0},
+    "controller": {("mujoco", "oracle"): 5.0, "arap": 1.5},
+    "family": {"hard": 2.0},
+}
 
 
 @dataclass
@@ -181,6 +199,21 @@ def _run(job) -> dict:
     return asdict(run_one(task, controller, condition, settings, params, steps=steps))
 
 
+def _cost(job) -> float:
+    """An estimate of a run's time [ms] from :data:`RUN_COST` (its full step budget)."""
+    task, controller, _condition, _params, settings, steps = job
+    per_step = RUN_COST["plant"].get(task.plant, 1.0)
+    factors = RUN_COST["controller"]
+    per_step *= factors.get((task.plant, controller), factors.get(controller, 1.0))
+    per_step *= RUN_COST["family"].get(task.family, 1.0)
+    return per_step * (steps if steps is not None else settings.loop.steps)
+
+
+def _suite(job) -> list[Task]:
+    count, plant, seed, settings, split = job
+    return generate_tasks(count, plant, seed, settings, split=split)
+
+
 def _log(msg: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
 
@@ -204,7 +237,9 @@ def _tune_rounds(runner, tuning, settings, chosen, sweeps, controllers, say) -> 
             for cond in TUNING_CONDITIONS
         ]
         res = iter(
-            runner.map(_run, jobs, label=f"tuning {'/'.join(controllers)} round {round_ + 1}")
+            runner.map(
+                _run, jobs, label=f"tuning {'/'.join(controllers)} round {round_ + 1}", cost=_cost
+            )
         )
         best: dict = {}
         for p, c, name, v in cells:
@@ -314,13 +349,24 @@ def run_suite(
     say = log or (lambda _msg: None)
     runner = Runner(workers, scheduler, progress=log is not None)  # checks the arguments first
     t0 = time.perf_counter()
-    tuning, test = {}, {}
-    for plant in plants:
-        tuning[plant], test[plant] = suites(tasks_per_plant, tuning_tasks, plant, settings)
-        say(f"{plant}: {len(tuning[plant])} tuning and {len(test[plant])} test tasks generated")
     with runner:
+        # the suites are drawn in the workers (asap.benchmark.suites's seeds): the tuning suites
+        # first, then the test suites, which are drawn beside the tuning runs (MuJoCo's first:
+        # it takes longest)
+        drawing = {
+            (plant, split): runner.submit(_suite, (count, plant, seed, settings, split))
+            for split, count, seed in (
+                ("tuning", tuning_tasks, TUNING_SEED),
+                ("test", tasks_per_plant, TEST_SEED),
+            )
+            for plant in sorted(plants, key=lambda p: -RUN_COST["plant"].get(p, 1.0))
+        }
+        tuning = {plant: drawing[plant, "tuning"].result() for plant in plants}
+        say(", ".join(f"{p}: {len(tuning[p])} tuning tasks" for p in plants) + " drawn")
         chosen, sweeps = tune(runner, tuning, settings, controllers, log)
         t_tune = time.perf_counter() - t0
+        test = {plant: drawing[plant, "test"].result() for plant in plants}
+        say(", ".join(f"{p}: {len(test[p])} test tasks" for p in plants) + " drawn")
         jobs = [
             (t, c, cond, chosen[plant][c], settings, None)
             for plant in plants
@@ -328,15 +374,17 @@ def run_suite(
             for c in controllers
             for cond in CONDITIONS
         ]
-        results = runner.map(_run, jobs, label="test runs")
+        results = runner.map(_run, jobs, label="test runs", cost=_cost)
         say(f"{len(results)} runs ({(time.perf_counter() - t0) / 60:.1f} min so far)")
         environments = runner.environments
+        busy = runner.busy_time
 
     from .results import results_payload
 
     payload = results_payload(
         settings, sweeps, chosen, results, time.perf_counter() - t0, tuning_tasks=tuning_tasks,
         plants=list(plants), controllers=list(controllers), tuning_time_s=t_tune,
+        compute_time_s=busy,
     )  # fmt: skip
     payload["machine"]["workers"] = environments
     for env in environments:

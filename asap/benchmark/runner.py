@@ -16,7 +16,12 @@ Jobs are sent in chunks of a few (:func:`chunk_size`) so that the scheduler's
 cost per task stays small against runs of 0.1-1 s, while every worker still
 gets several chunks to balance the load. A job that raises, or whose worker
 dies, stops the batch with a :class:`JobError` that names the job. Progress
-(jobs done, elapsed time, time left) goes to stderr.
+(jobs done, elapsed time, time left) goes to stderr. Given a ``cost`` estimate per
+job, :meth:`Runner.map` sends the costliest first, so that the batch does not
+wait at its end for one slow chunk while the other workers idle; and
+:meth:`Runner.submit` starts one job that runs beside the batches that follow
+(the results are the same in any order). :attr:`Runner.busy_time` adds up the
+seconds the jobs computed: about the wall time of the same work on one worker.
 
 Identical results in every process need the same floating-point kernels:
 worker processes run with one BLAS thread (``OMP_NUM_THREADS``,
@@ -43,6 +48,7 @@ __all__ = [
     "MAX_CHUNK",
     "WORKER_TIMEOUT",
     "JobError",
+    "Pending",
     "Runner",
     "chunk_size",
     "map_jobs",
@@ -150,15 +156,71 @@ class _Chunk:
     """Consecutive jobs sent as one Dask task (an opaque object, so that Dask does not walk
     into the jobs' tuples, lists and dataclasses)."""
 
-    __slots__ = ("fn", "jobs", "start")
+    __slots__ = ("fn", "indices", "jobs", "start")
 
-    def __init__(self, fn: Callable, start: int, jobs: list):
+    def __init__(self, fn: Callable, start: int, jobs: list, indices: list[int] | None = None):
         self.fn, self.start, self.jobs = fn, start, jobs
+        # the jobs' indices in the batch (consecutive from ``start`` unless a cost reordered them)
+        self.indices = list(range(start, start + len(jobs))) if indices is None else indices
 
 
-def _run_chunk(chunk: _Chunk) -> tuple[tuple[str, int], dict, list]:
-    out = [_call(chunk.fn, i, job) for i, job in enumerate(chunk.jobs, chunk.start)]
-    return (socket.gethostname(), os.getpid()), worker_environment(), out
+def _run_chunk(chunk: _Chunk) -> tuple[tuple[str, int], dict, list, float]:
+    t0 = time.perf_counter()
+    out = [_call(chunk.fn, i, job) for i, job in zip(chunk.indices, chunk.jobs)]
+    elapsed = time.perf_counter() - t0
+    return (socket.gethostname(), os.getpid()), worker_environment(), out, elapsed
+
+
+def _order(jobs: list, cost: Callable[[Any], float] | None) -> list[int]:
+    """Job indices, costliest first (ties and ``cost=None``: in job order)."""
+    if cost is None:
+        return list(range(len(jobs)))
+    costs = []
+    for i, job in enumerate(jobs):
+        c = cost(job)
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or c != c:
+            raise ValueError(f"cost(job {i}) must be a number, got {c!r}")
+        costs.append(float(c))
+    return sorted(range(len(jobs)), key=lambda i: -costs[i])
+
+
+class Pending:
+    """A job started by :meth:`Runner.submit`; :meth:`result` waits for it.
+
+    Without Dask the job runs when :meth:`result` is first called.
+    """
+
+    def __init__(self, runner: Runner, fn: Callable, job: Any, future: Any = None):
+        self._runner, self._fn, self._job, self._future = runner, fn, job, future
+        self._done, self._value = False, None
+
+    def result(self) -> Any:
+        """The job's result (computed once).
+
+        Raises
+        ------
+        JobError
+            If the job raised, or its worker died.
+        """
+        if not self._done:
+            if self._future is None:
+                t0 = time.perf_counter()
+                self._value = _call(self._fn, 0, self._job)
+                self._runner.busy_time += time.perf_counter() - t0
+                self._runner._record((socket.gethostname(), os.getpid()), worker_environment())
+            else:
+                fut, self._future = self._future, None
+                try:
+                    process, env, out, elapsed = fut.result()
+                except JobError:
+                    raise
+                except Exception as exc:
+                    raise JobError(0, _describe(self._job), f"{type(exc).__name__}: {exc}") from exc
+                self._runner._record(process, env)
+                self._runner.busy_time += elapsed
+                self._value = out[0]
+            self._done = True
+        return self._value
 
 
 class _Progress:
@@ -282,6 +344,8 @@ class Runner:
         self._client = None
         self._cluster = None
         self._envs: dict[tuple, dict] = {}  # environment -> {"environment", "processes"}
+        #: seconds the jobs computed, summed over the jobs (every batch and submitted job so far)
+        self.busy_time = 0.0
 
     @property
     def distributed(self) -> bool:
@@ -353,7 +417,47 @@ class Runner:
             if cluster is not None:
                 cluster.close()
 
-    def map(self, fn: Callable[[Any], Any], jobs: Sequence, label: str = "runs") -> list:
+    def submit(self, fn: Callable[[Any], Any], job: Any) -> Pending:
+        """Start ``fn(job)`` on the cluster now, beside the batches that follow; or, without
+        Dask, when its :meth:`Pending.result` is asked for.
+
+        Parameters
+        ----------
+        fn : callable
+            A function of one job (importable by the workers, or picklable by value).
+        job : object
+            Its argument.
+
+        Returns
+        -------
+        Pending
+            The job; ``result()`` waits for it.
+
+        Raises
+        ------
+        ValueError
+            If ``fn`` is not callable.
+        RuntimeError
+            If the runner is for Dask and was not entered.
+        """
+        if not callable(fn):
+            raise ValueError(f"fn must be callable, got {type(fn).__name__}")
+        if not self.distributed:
+            return Pending(self, fn, job)
+        if self._client is None:
+            raise RuntimeError("a Runner for Dask must be entered first: with Runner(...) as r")
+        key = f"{_label_key(getattr(fn, '__name__', 'job'))}-{uuid.uuid4().hex[:12]}"
+        return Pending(
+            self, fn, job, self._client.submit(_run_chunk, _Chunk(fn, 0, [job]), key=key)
+        )
+
+    def map(
+        self,
+        fn: Callable[[Any], Any],
+        jobs: Sequence,
+        label: str = "runs",
+        cost: Callable[[Any], float] | None = None,
+    ) -> list:
         """``[fn(job) for job in jobs]``, computed here or on the cluster.
 
         Parameters
@@ -365,6 +469,9 @@ class Runner:
             The jobs: independent of each other, each one deterministic.
         label : str, optional
             Name of the batch in the progress display.
+        cost : callable, optional
+            ``cost(job)``, an estimate of how long a job takes (any unit): the jobs
+            are sent costliest first. It changes when each job runs, not its result.
 
         Returns
         -------
@@ -374,7 +481,8 @@ class Runner:
         Raises
         ------
         ValueError
-            If ``fn`` is not callable or ``jobs`` is not a sequence.
+            If ``fn`` is not callable, ``jobs`` is not a sequence or ``cost`` does not give a
+            number.
         JobError
             If a job raises, or its worker dies; the remaining jobs are cancelled.
         RuntimeError
@@ -386,18 +494,23 @@ class Runner:
             raise ValueError(
                 f"jobs must be a sequence (a list or tuple), got {type(jobs).__name__}"
             )
+        if cost is not None and not callable(cost):
+            raise ValueError(f"cost must be callable or None, got {type(cost).__name__}")
         jobs = list(jobs)
+        order = _order(jobs, cost)
         progress = _Progress(len(jobs), label, self.progress)
         if not self.distributed:
-            out = []
-            for i, job in enumerate(jobs):
-                out.append(_call(fn, i, job))
+            out: list = [None] * len(jobs)
+            for i in order:
+                t0 = time.perf_counter()
+                out[i] = _call(fn, i, jobs[i])
+                self.busy_time += time.perf_counter() - t0
                 progress.update(1)
             self._record((socket.gethostname(), os.getpid()), worker_environment())
             return out
         if self._client is None:
             raise RuntimeError("a Runner for Dask must be entered first: with Runner(...) as r")
-        return self._map_dask(fn, jobs, progress)
+        return self._map_dask(fn, jobs, order, progress)
 
     def _record(self, process: tuple, env: dict) -> None:
         entry = self._envs.setdefault(
@@ -415,23 +528,36 @@ class Runner:
         except JobError:
             raise
         except Exception as exc:
-            first, last = chunk.start, chunk.start + len(chunk.jobs) - 1
-            what = f"job {first}" if first == last else f"jobs {first}-{last}"
+            idx = chunk.indices
+            if len(idx) == 1:
+                what = f"job {idx[0]}"
+            elif idx == list(range(idx[0], idx[0] + len(idx))):
+                what = f"jobs {idx[0]}-{idx[-1]}"
+            else:
+                what = "jobs " + ", ".join(map(str, idx))
             raise JobError(
-                first,
+                idx[0],
                 _describe(chunk.jobs[0]),
                 f"{type(exc).__name__}: the worker holding {what} died, or could not run it: {exc}",
             ) from exc
-        raise JobError(chunk.start, _describe(chunk.jobs[0]), f"its task ended as {fut.status!r}")
+        raise JobError(
+            chunk.indices[0], _describe(chunk.jobs[0]), f"its task ended as {fut.status!r}"
+        )
 
-    def _map_dask(self, fn: Callable, jobs: list, progress: _Progress) -> list:
+    def _map_dask(self, fn: Callable, jobs: list, order: list[int], progress: _Progress) -> list:
         from distributed import as_completed
 
         if not jobs:
             return []
         threads = max(1, sum(self._client.nthreads().values()))
         size = self.chunksize or chunk_size(len(jobs), threads)
-        chunks = [_Chunk(fn, s, jobs[s : s + size]) for s in range(0, len(jobs), size)]
+        # chunks of jobs in the order they are sent: in job order unless a cost reordered them
+        # (then ``start`` is a position in ``order``, mapped back below)
+        sent = [jobs[i] for i in order]
+        chunks = [
+            _Chunk(fn, s, sent[s : s + size], order[s : s + size])
+            for s in range(0, len(sent), size)
+        ]
         token = uuid.uuid4().hex[:12]
         keys = [f"{_label_key(progress.label)}-{token}-{c.start}" for c in chunks]
         futures = self._client.map(_run_chunk, chunks, key=keys, pure=False)
@@ -442,17 +568,22 @@ class Runner:
             for batch in as_completed(futures).batches():
                 failed = [f for f in batch if f.status != "finished"]
                 if failed:  # the first job that failed, of those seen together
-                    fut = min(failed, key=lambda f: by_key[f.key].start)
+                    fut = min(failed, key=lambda f: min(by_key[f.key].indices))
                     self._fail(fut, by_key[fut.key])
-                for fut, (process, env, out) in zip(batch, self._client.gather(batch)):
+                for fut, (process, env, out, elapsed) in zip(batch, self._client.gather(batch)):
                     self._record(process, env)
+                    self.busy_time += elapsed
                     parts[by_key[fut.key].start] = out
                     progress.update(len(out))
                     fut.release()
         except BaseException:
             self._client.cancel(futures)
             raise
-        return [r for start in sorted(parts) for r in parts[start]]
+        results: list = [None] * len(jobs)
+        for start, out in parts.items():
+            for k, r in enumerate(out, start):
+                results[order[k]] = r
+        return results
 
 
 def map_jobs(
