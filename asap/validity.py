@@ -18,6 +18,11 @@ has no structural zeros. With a control period dt the discrete loop
 :func:`convergence_rates` computes them; :func:`path_report` evaluates them
 along a path of gripper states on a plant, with the paper's own indicator,
 the triad scales s_k of eq. (14), beside them.
+
+The rates are local and force-free: a loop they call stable can still be
+stopped by a robot that will not stretch the rod, when the offline law's way to
+the targets pulls the grippers apart. :func:`commanded_stretch` measures that
+offline, from the model alone.
 """
 
 from __future__ import annotations
@@ -32,7 +37,14 @@ from .geometry import wrap_angle
 from .jacobian import gripper_poses_jacobian
 from .model import arap_gradient, asap_gradient, triad_scales
 
-__all__ = ["PathReport", "convergence_rates", "gradient_angles", "path_report", "plant_jacobian"]
+__all__ = [
+    "PathReport",
+    "commanded_stretch",
+    "convergence_rates",
+    "gradient_angles",
+    "path_report",
+    "plant_jacobian",
+]
 
 
 def _gain(gain: object, k: int) -> NDArray[np.float64]:
@@ -310,3 +322,74 @@ def path_report(
         condition=np.array(cond),
         converged=np.array(conv),
     )
+
+
+def commanded_stretch(controller, targets: ArrayLike, state: ArrayLike | None = None) -> float:
+    """How far apart the offline law's own goal puts the held nodes, against the rod between them.
+
+    The constant model Jacobian J of the law (J_sg of eq. (9), composed with J_gp of
+    eq. (12) at ``state`` for pose grippers) predicts that the loop takes the grippers
+    from ``state`` to ``g* = g + J^+ (x* - x)``, with x the servoed positions of the
+    controller's rest shape (eq. (11) integrated on the model, whose error decays
+    along J's range). At g* the held nodes (grippers and anchors) are placed as the
+    rig places them, and for each two held nodes next to each other along the rod
+    their distance is compared with the rest length of rod between them. Returns the
+    largest ratio minus one: above zero, the model's way to the targets cannot be
+    followed without stretching the rod by about that much (an inextensible rod,
+    or a robot with a force limit, stops first).
+
+    Parameters
+    ----------
+    controller : ShapeController
+        The offline law (its rest shape, rig, servoed nodes and model Jacobian).
+    targets : array_like
+        ``(n_s, 2)`` targets of the servoed nodes [m].
+    state : array_like, optional
+        The gripper state the loop starts from (default: the rest state).
+
+    Returns
+    -------
+    float
+        The largest held-node distance over rod length between them, minus one
+        (negative: slack everywhere).
+
+    Raises
+    ------
+    ValueError
+        If ``targets`` is not ``(n_s, 2)`` finite numbers.
+    """
+    rig = controller.rig
+    rest = controller.rest
+    servoed = list(controller.servoed)
+    x_star = as_array(targets, "targets")
+    if x_star.shape != (len(servoed), 2):
+        raise ValueError(f"targets must be ({len(servoed)}, 2), got shape {x_star.shape}")
+    g = rig.state(rest) if state is None else as_array(state, "state")
+    g = g.reshape(rig.n_grippers, rig.gripper_dof)
+    J = controller.jacobian(g if rig.law == 13 else None, rest[servoed])
+    du = np.linalg.pinv(J) @ (x_star - rest[servoed]).ravel()
+    goal = g + du.reshape(g.shape)
+    held = rig.place(goal, rest[list(rig.anchored)], controller.grip_lengths)
+    nodes = np.asarray(rig.constrained)
+    # which body holds each node: a pose gripper holds two, the anchors are one body
+    if rig.grippers:
+        body = [h for h, pair in enumerate(rig.grippers) for _ in pair]
+    else:
+        body = list(range(len(rig.gripped)))
+    body += [-1] * len(rig.anchored)
+    order = np.argsort(nodes)
+    nodes, held, body = nodes[order], held[order], [body[i] for i in order]
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))])
+    total = along[-1] + (float(np.hypot(*(rest[0] - rest[-1]))) if rig.closed else 0.0)
+    pairs = list(zip(range(len(nodes) - 1), range(1, len(nodes))))
+    if rig.closed and len(nodes) > 1:
+        pairs.append((len(nodes) - 1, 0))
+    worst = -np.inf
+    for a, b in pairs:
+        if body[a] == body[b]:  # held by one body: the distance is the rest length
+            continue
+        rod = along[nodes[b]] - along[nodes[a]]
+        if rod <= 0.0:  # the ring's closing stretch
+            rod += total
+        worst = max(worst, float(np.hypot(*(held[b] - held[a]))) / rod - 1.0)
+    return float(worst)

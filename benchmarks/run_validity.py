@@ -5,8 +5,10 @@
 
 Writes ``data/validity/maps.json`` (every map of :func:`asap.experiments.validity_map.map_specs`:
 for each cell the worst convergence rate along the path, the paper's indicators s and alpha, the
-model Jacobian's conditioning, the strain) and ``data/validity/cases.json`` (per plant, the
-sampled cases, each predicted from its path and checked in closed loop). Progress goes to stderr.
+model Jacobian's conditioning, the strain, the stretch the offline law's goal asks for),
+``data/validity/cases.json`` (per plant, the sampled cases, each predicted from its path and
+checked in closed loop) and ``data/validity/cases_second.json`` (a second draw of as many
+cases, with another seed). Progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: The seed of the stored cases. The criterion the chapter asserts (local stability at the target)
 #: was chosen on an earlier draw of 240 cases per plant with seed 31 (``--seed 31``).
 SEED = 53
+#: The seed of the second draw: the test of the second criterion (the rates and the stretch the
+#: offline law's goal asks for), which was written after the draw of ``SEED`` had been seen.
+SECOND_SEED = 97
 
 
 def main(argv=None) -> int:
@@ -41,12 +46,19 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     ap.add_argument("--seed", type=int, default=SEED, help=f"seed of the cases (default {SEED})")
+    ap.add_argument(
+        "--second-seed",
+        type=int,
+        default=SECOND_SEED,
+        help=f"seed of the second draw (default {SECOND_SEED}; negative: no second draw)",
+    )
     ap.add_argument("--out", default=os.path.join(ROOT, "data", "validity"))
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     specs = V.map_specs(args.points)
     cases = V.sample_cases(args.cases, seed=args.seed)
+    second = V.sample_cases(args.cases, seed=args.second_seed) if args.second_seed >= 0 else []
     with Runner(args.workers, args.scheduler) as runner:
         jobs = [job for spec in specs for job in V.map_jobs(spec)]
         cells = iter(runner.map(V.map_job, jobs, label="map cells"))
@@ -55,6 +67,9 @@ def main(argv=None) -> int:
             maps.append({**asdict(spec), "cells": [next(cells) for _ in V.map_jobs(spec)]})
         t_maps = time.perf_counter() - t0
         checked = runner.map(V.case_job, [(p, c) for p in V.PLANTS for c in cases], label="cases")
+        again = runner.map(
+            V.case_job, [(p, c) for p in V.PLANTS for c in second], label="second draw"
+        )
     meta = {
         "seed": args.seed, "cases_per_plant": args.cases, "points": args.points, "loop": V.LOOP.to_dict(),
         "machine": {"python": platform.python_version(), "numpy": np.__version__, "cpus": os.cpu_count()},
@@ -64,6 +79,9 @@ def main(argv=None) -> int:
         json.dump({"meta": meta, "maps": maps}, fh)
     with open(os.path.join(args.out, "cases.json"), "w") as fh:
         json.dump({"meta": meta, "cases": checked}, fh)
+    if second:
+        with open(os.path.join(args.out, "cases_second.json"), "w") as fh:
+            json.dump({"meta": {**meta, "seed": args.second_seed}, "cases": again}, fh)
     print(
         f"wrote {args.out}: {len(maps)} maps, {len(checked)} cases in {meta['wall_time_s'] / 60:.1f} min"
     )

@@ -44,6 +44,23 @@ def test_the_paper_grasp_at_rest_is_stable_and_a_far_lift_of_the_clamp_is_not():
     assert far["valid"] and far["goal_rate"] < 0 < rest_cell["goal_rate"]
 
 
+def test_a_single_node_pulled_along_the_rod_is_predicted_to_stop_at_the_force_limit():
+    # one servoed node of a rod held at its ends, moved towards an end: the cheapest way for
+    # the ASAP model (which scales for free) pulls the grippers apart, beyond the 2 % a
+    # force-limited robot allows, although the loop is locally stable at the target
+    cell = V.map_cell("arap", "ends", (5,), -0.4, 0.15, points=5)
+    assert cell["valid"] and cell["goal_rate"] > 0 and cell["stretch"] > V.LOOP.max_strain
+    assert V.predicts_arrival(cell, with_stretch=False)
+    assert not V.predicts_arrival(cell)
+    assert V.predicts_arrival(cell, max_strain=cell["stretch"] + 1e-9)
+    # two servoed nodes pin the similarity: no pull, predicted to arrive
+    two = V.map_cell("arap", "ends", (13, 26), -0.1, 0.05, points=3)
+    assert two["stretch"] < V.LOOP.max_strain and V.predicts_arrival(two)
+    assert not V.predicts_arrival({"goal_rate": -0.1, "stretch": 0.0})
+    with pytest.raises(KeyError):
+        V.predicts_arrival({"goal_rate": 0.5})
+
+
 def test_an_overstretched_goal_is_not_a_task():
     # pulling the far end 0.3 m outwards along the rod strains it far beyond MAX_STRAIN
     cell = V.map_cell("arap", "ends", (13, 26), 0.3, 0.0, points=3)

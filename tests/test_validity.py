@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 import asap
-from asap.validity import convergence_rates, gradient_angles, path_report, plant_jacobian
+from asap.validity import (
+    commanded_stretch,
+    convergence_rates,
+    gradient_angles,
+    path_report,
+    plant_jacobian,
+)
 
 RNG = np.random.default_rng(11)
 
@@ -174,3 +180,60 @@ def test_gradient_angles_have_no_direction_where_the_arap_rod_is_in_equilibrium(
     # free nodes: the ARAP gradient is the solver's residual; held nodes: the grip forces
     assert np.isnan(angles[2:-2]).all()
     assert np.isfinite(angles[[0, -1]]).all()
+
+
+def _similar(rest, servoed, scale=1.0, turn=0.0, shift=(0.0, 0.0)):
+    """Targets: the servoed nodes of a similarity of the rest shape about its centroid."""
+    c = rest.mean(axis=0)
+    R = scale * np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    return (rest[servoed] - c) @ R.T + c + np.asarray(shift)
+
+
+@pytest.mark.parametrize("rest", [asap.straight_rod(30, 1.0), asap.arc_rod(30, 1.0, 1.5)])
+def test_commanded_stretch_of_a_similarity_is_its_scale(rest):
+    # the ASAP model reproduces similarities exactly (eqs. (1)-(3)), so with as many servoed
+    # coordinates as gripper coordinates the law's goal is the similarity of the grippers:
+    # their distance is scaled, the rod between them is not
+    rig, servoed = asap.Rig.both_ends(30), [9, 20]
+    ctrl = asap.ShapeController(rest, servoed, rig)
+    chord = float(np.hypot(*(rest[-1] - rest[0])))
+    rod = asap.rod_length(rest)
+    for scale, turn, shift in ((1.0, 0.0, (0.1, -0.2)), (1.0, 0.7, (0, 0)), (1.1, 0.3, (0, 0.1))):
+        got = commanded_stretch(ctrl, _similar(rest, servoed, scale, turn, shift))
+        assert got == pytest.approx(scale * chord / rod - 1.0, abs=1e-9)
+    # from another start: the same targets, the same goal of the model
+    start = rig.state(rest) + 0.01
+    got = commanded_stretch(ctrl, _similar(rest, servoed, 1.1), start)
+    assert got == pytest.approx(1.1 * chord / rod - 1.0, abs=1e-9)
+
+
+def test_commanded_stretch_of_a_ring_compares_each_arc():
+    n = 40
+    angle = 2 * np.pi * np.arange(n) / n
+    rest = np.column_stack([np.cos(angle), np.sin(angle)]) / 6.0
+    rig = asap.Rig.ring(n, 2)  # position grippers at nodes 0 and 20
+    ctrl = asap.ShapeController(rest, [10, 30], rig)
+    diameter = float(np.hypot(*(rest[20] - rest[0])))
+    half = asap.rod_length(rest, closed=True) / 2
+    got = commanded_stretch(ctrl, _similar(rest, [10, 30], 1.5))
+    assert got == pytest.approx(1.5 * diameter / half - 1.0, abs=1e-9)
+
+
+def test_commanded_stretch_skips_the_two_nodes_of_one_pose_gripper():
+    # two pose grippers pushed together: every distance between grippers shrinks; the two
+    # nodes of one gripper keep their rest spacing and are not compared (they would give 0)
+    n = 30
+    rest = asap.straight_rod(n, 1.0)
+    rig = asap.Rig(grippers=((0, 1), (n - 2, n - 1)))
+    ctrl = asap.ShapeController(rest, [10, 19], rig)
+    assert commanded_stretch(ctrl, _similar(rest, [10, 19], 0.9)) < -0.05
+    assert commanded_stretch(ctrl, _similar(rest, [10, 19], 1.1)) > 0.05
+
+
+def test_commanded_stretch_names_bad_targets():
+    rest = asap.straight_rod(20, 1.0)
+    ctrl = asap.ShapeController(rest, [5, 14], asap.Rig.both_ends(20))
+    with pytest.raises(ValueError, match="targets"):
+        commanded_stretch(ctrl, np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="targets"):
+        commanded_stretch(ctrl, np.full((2, 2), np.nan))

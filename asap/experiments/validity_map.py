@@ -19,6 +19,11 @@ Every rod has ``N = 40`` nodes and length 1 m, like the benchmark's, and rests a
 micrometre off its nominal shape (:func:`asap.imperfect_rest`). The plants: the
 ARAP rod, the elastic rod (``EA = 4e5 N, EI = 1 N m^2``) and the same elastic
 rod under its own weight (``WEIGHT`` N/m along -y).
+
+A case is predicted from its path in two ways (:func:`predicts_arrival`): by the
+sign of the rates at the target alone, and by the rates together with the
+stretch the offline law's own goal asks of the rod
+(:func:`asap.validity.commanded_stretch`) against the loop's strain limit.
 """
 
 from __future__ import annotations
@@ -34,7 +39,13 @@ from ..geometry import edge_strain, imperfect_rest, rod_length, straight_rod
 from ..loop import LoopSettings, simulate
 from ..plants import ARAPRod, ElasticRod, PlantError
 from ..rig import Rig
-from ..validity import convergence_rates, gradient_angles, path_report, plant_jacobian
+from ..validity import (
+    commanded_stretch,
+    convergence_rates,
+    gradient_angles,
+    path_report,
+    plant_jacobian,
+)
 
 __all__ = [
     "LENGTH",
@@ -49,6 +60,7 @@ __all__ = [
     "goal_state",
     "make_plant",
     "map_cell",
+    "predicts_arrival",
     "rest_shape",
     "run_case",
     "sample_cases",
@@ -190,9 +202,10 @@ def map_cell(
     largest angle between the ARAP and ASAP node gradients along the path,
     :func:`asap.validity.gradient_angles`), ``cond_min`` (the model Jacobian's
     smallest ``sigma_min / sigma_max``), ``strain`` (the goal shape's largest
-    edge strain), ``valid`` (the plant settled everywhere and the goal strains
-    the rod by at most :data:`MAX_STRAIN`) and ``targets`` (the servoed nodes'
-    positions at the goal).
+    edge strain), ``stretch`` (:func:`asap.validity.commanded_stretch` of the
+    targets: how much the offline law's own goal would stretch the rod), ``valid``
+    (the plant settled everywhere and the goal strains the rod by at most
+    :data:`MAX_STRAIN`) and ``targets`` (the servoed nodes' positions at the goal).
     """
     setup = SETUPS[setup] if isinstance(setup, str) else setup
     rest = rest_shape(setup)
@@ -208,6 +221,7 @@ def map_cell(
     alpha = float(angles[np.isfinite(angles)].max()) if np.isfinite(angles).any() else float("nan")
     strain = edge_strain(rep.shapes[-1], rest, rig.closed)
     valid = bool(rep.converged.all() and strain <= MAX_STRAIN)
+    stretch = commanded_stretch(ctrl, rep.shapes[-1][list(servoed)])
     return dict(
         valid=valid,
         worst=rep.worst,
@@ -218,9 +232,30 @@ def map_cell(
         alpha_max=float(alpha),
         cond_min=float(rep.condition.min()),
         strain=strain,
+        stretch=stretch,
         targets=rep.shapes[-1][list(servoed)].tolist(),
         goal=rep.states[-1].tolist(),
     )
+
+
+def predicts_arrival(row: dict, with_stretch: bool = True, max_strain: float | None = None) -> bool:
+    """Whether a map cell or checked case is predicted to reach its targets.
+
+    ``goal_rate > 0`` (the loop is locally stable at the target:
+    :func:`asap.validity.convergence_rates`), and, with ``with_stretch``, the
+    offline law's own goal stretches the rod by no more than the loop's strain
+    limit: ``stretch <= max_strain`` (default ``LOOP.max_strain``, 2 %;
+    :func:`asap.validity.commanded_stretch`), since a robot that will not stretch
+    the rod stops before it gets there.
+
+    Raises
+    ------
+    KeyError
+        If the row lacks ``goal_rate`` (or ``stretch``).
+    """
+    limit = LOOP.max_strain if max_strain is None else max_strain
+    stable = row["goal_rate"] > 0
+    return bool(stable and (not with_stretch or row["stretch"] <= limit))
 
 
 @dataclass(frozen=True)
