@@ -178,6 +178,12 @@ def triads(n: int, closed: bool = False) -> NDArray[np.int_]:
     return np.stack([k, (k + 1) % n, (k + 2) % n], axis=1)
 
 
+def _arc_length(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance along the polyline from node 0 to each node (no closing edge)."""
+    seg = np.hypot(*np.diff(q, axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
 def rod_length(q: ArrayLike, closed: bool = False) -> float:
     """Length of the polyline through the nodes (the closing segment included for a ring).
 

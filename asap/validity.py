@@ -32,8 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_array, as_count, dofs
-from .geometry import wrap_angle
+from ._checks import as_array, as_count, as_points, dofs
+from .geometry import _arc_length, wrap_angle
 from .jacobian import gripper_poses_jacobian
 from .model import arap_gradient, asap_gradient, triad_scales
 
@@ -361,9 +361,7 @@ def commanded_stretch(controller, targets: ArrayLike, state: ArrayLike | None = 
     rig = controller.rig
     rest = controller.rest
     servoed = list(controller.servoed)
-    x_star = as_array(targets, "targets")
-    if x_star.shape != (len(servoed), 2):
-        raise ValueError(f"targets must be ({len(servoed)}, 2), got shape {x_star.shape}")
+    x_star = as_points(targets, "targets", n=len(servoed))
     g = rig.state(rest) if state is None else as_array(state, "state")
     g = g.reshape(rig.n_grippers, rig.gripper_dof)
     J = controller.jacobian(g if rig.law == 13 else None, rest[servoed])
@@ -379,7 +377,7 @@ def commanded_stretch(controller, targets: ArrayLike, state: ArrayLike | None = 
     body += [-1] * len(rig.anchored)
     order = np.argsort(nodes)
     nodes, held, body = nodes[order], held[order], [body[i] for i in order]
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))])
+    along = _arc_length(rest)
     total = along[-1] + (float(np.hypot(*(rest[0] - rest[-1]))) if rig.closed else 0.0)
     pairs = list(zip(range(len(nodes) - 1), range(1, len(nodes))))
     if rig.closed and len(nodes) > 1:

@@ -190,8 +190,8 @@ class Pending:
     Without Dask the job runs when :meth:`result` is first called.
     """
 
-    def __init__(self, runner: Runner, fn: Callable, job: Any, future: Any = None):
-        self._runner, self._fn, self._job, self._future = runner, fn, job, future
+    def __init__(self, runner: Runner, chunk: _Chunk, future: Any = None):
+        self._runner, self._chunk, self._future = runner, chunk, future
         self._done, self._value = False, None
 
     def result(self) -> Any:
@@ -204,22 +204,16 @@ class Pending:
         """
         if not self._done:
             if self._future is None:
-                t0 = time.perf_counter()
-                self._value = _call(self._fn, 0, self._job)
-                self._runner.busy_time += time.perf_counter() - t0
-                self._runner._record((socket.gethostname(), os.getpid()), worker_environment())
+                process, env, out, elapsed = _run_chunk(self._chunk)
             else:
                 fut, self._future = self._future, None
                 try:
                     process, env, out, elapsed = fut.result()
-                except JobError:
-                    raise
-                except Exception as exc:
-                    raise JobError(0, _describe(self._job), f"{type(exc).__name__}: {exc}") from exc
-                self._runner._record(process, env)
-                self._runner.busy_time += elapsed
-                self._value = out[0]
-            self._done = True
+                except Exception:
+                    Runner._fail(fut, self._chunk)
+            self._runner._record(process, env)
+            self._runner.busy_time += elapsed
+            self._value, self._done = out[0], True
         return self._value
 
 
@@ -442,14 +436,13 @@ class Runner:
         """
         if not callable(fn):
             raise ValueError(f"fn must be callable, got {type(fn).__name__}")
+        chunk = _Chunk(fn, 0, [job])
         if not self.distributed:
-            return Pending(self, fn, job)
+            return Pending(self, chunk)
         if self._client is None:
             raise RuntimeError("a Runner for Dask must be entered first: with Runner(...) as r")
         key = f"{_label_key(getattr(fn, '__name__', 'job'))}-{uuid.uuid4().hex[:12]}"
-        return Pending(
-            self, fn, job, self._client.submit(_run_chunk, _Chunk(fn, 0, [job]), key=key)
-        )
+        return Pending(self, chunk, self._client.submit(_run_chunk, chunk, key=key))
 
     def map(
         self,

@@ -41,7 +41,7 @@ from .._checks import (
     dofs,
     frozen,
 )
-from ..geometry import S
+from ..geometry import S, _arc_length
 from ..jacobian import gripper_poses_jacobian, servo_jacobian
 from ..model import ASAPModel
 from ..rig import Rig
@@ -153,11 +153,6 @@ class OfflineASAP(_Source):
         Jsp[:, :, :2] = A
         Jsp[:, :, 2] = B[:, :, 0] * np.sin(b) - B[:, :, 1] * np.cos(b)
         return Jsp.reshape(A.shape[0], 3 * ne)
-
-
-def _arc_length(rest: np.ndarray) -> np.ndarray:
-    seg = np.hypot(*np.diff(rest, axis=0).T)
-    return np.concatenate([[0.0], np.cumsum(seg)])
 
 
 class DiminishingRigidity(_Source):
