@@ -268,6 +268,44 @@ def test_deterministic_bit_for_bit(clamped):
         assert np.array_equal(a, b)
 
 
+# -- the equilibrium Jacobian ------------------------------------------------------------
+@needs_mujoco
+@pytest.mark.parametrize("grasp", ["ends", "clamped"])
+def test_equilibrium_jacobian_is_the_derivative_of_tight_settles(grasp):
+    rest = polygon_arc(N, L, 1.0)
+    rig = asap.Rig.both_ends(N) if grasp == "ends" else asap.Rig.clamped(N)
+    rod = asap.plants.MujocoRod(rest, rig, EA=4e5, tol=1e-12, max_steps=200000)
+    move = np.array([-0.15, 0.1]) if grasp == "ends" else np.array([-0.15, 0.1, 0.8])
+    p = rig.positions(rig.state(rest) + move, rest)
+    q = rod.equilibrium(p)
+    J = rod.equilibrium_jacobian()
+    assert J.shape == (2 * N, 2 * len(rod.constrained))
+    # the constrained nodes' rows are the identity, in the order of rod.constrained
+    cons = np.ravel([[2 * k, 2 * k + 1] for k in rod.constrained])
+    assert np.array_equal(J[cons], np.eye(2 * len(rod.constrained)))
+    ref = asap.plants.fd_equilibrium_jacobian(
+        rod, q, p.ravel(), lambda x: x.reshape(-1, 2), lambda s: s.ravel(), h=1e-5
+    )
+    assert np.abs(J - ref).max() <= 1e-4 * np.abs(ref).max()
+    # no settle ran: the shape is where it was
+    assert np.array_equal(rod.shape, q)
+
+
+@needs_mujoco
+def test_the_oracle_reads_mujocos_equilibrium_jacobian(clamped):
+    rest, rig, rod = clamped
+    state = rig.state(rest) + np.array([-0.1, 0.1, 0.6])
+    rod.equilibrium(rig.positions(state, rest))
+    servoed = [10, 25]
+    ctrl = asap.make_controller("oracle", rest, servoed, rig, plant=rod)
+    ctrl.observe(rod.shape, state)
+    Jc = rod.equilibrium_jacobian()[np.ravel([[2 * k, 2 * k + 1] for k in servoed])]
+    cols = np.ravel([[2 * k, 2 * k + 1] for k, i in enumerate(rod.constrained) if i in rig.held])
+    pose = np.reshape(state, (-1, 3))
+    expected = Jc[:, cols] @ asap.gripper_poses_jacobian(pose, ctrl.source.grip_lengths)
+    assert np.allclose(ctrl.source.jacobian(None, state), expected, rtol=1e-12, atol=1e-12)
+
+
 # -- closed loop ---------------------------------------------------------------------------
 @needs_mujoco
 def test_closed_loop_law_11_converges():

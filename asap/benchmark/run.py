@@ -66,8 +66,8 @@ GRIDS: dict[str, dict[str, tuple]] = {
 #: Starting values of the tuning (the defaults of asap.make_controller).
 DEFAULTS = {"gain": 1.0, "k": 5.0, "alpha": 0.5, "min_step": 5e-3}
 #: Rough cost of one loop step [ms] by plant, and the factor of the controllers whose Jacobian
-#: re-solves the plant (the oracle of MuJoCo's rod differences it: 4-6 settles a step) or an ARAP
-#: model; measured on this benchmark's rods. Only the order in which runs are sent uses it.
+#: re-solves the plant (the oracle of MuJoCo's rod differences MuJoCo's forces, ~5 ms a step)
+#: or an ARAP model; measured on this benchmark's rods. Only the order in which runs are sent uses it.
 RUN_COST = {
     "plant": {"arap": 0.5, "elastic": 1.8, "mujoco": 1.0},
     "controller": {("mujoco", "oracle"): 5.0, "arap": 1.5},

@@ -299,10 +299,11 @@ class OnlineARAP(_Source):
 class Oracle(_Source):
     """The plant's own Jacobian at its true current state: the exact local Jacobian.
 
-    For a plant with an ``equilibrium_jacobian`` (the Newton-solved rods) it is
-    the exact derivative of the plant's equilibrium, by implicit
-    differentiation; for any other plant, central finite differences of its
-    equilibrium (:func:`asap.plants.fd_equilibrium_jacobian`). The oracle
+    For a plant with an ``equilibrium_jacobian`` (the Newton-solved rods, and
+    MuJoCo's rod from differences of MuJoCo's forces) it is the derivative of
+    the plant's equilibrium, by implicit differentiation; for any other plant,
+    central finite differences of its equilibrium
+    (:func:`asap.plants.fd_equilibrium_jacobian`). The oracle
     reads the plant's true shape, not the (noisy, delayed) sensed one, and
     composes J_gp at the observed gripper state.
 

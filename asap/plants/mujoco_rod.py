@@ -45,7 +45,16 @@ taut overshoots and oscillates between two shapes. The geometric stiffness
 (``lbar`` its Voronoi length, ``T`` the larger tension of its edges),
 refreshed (as vertex masses, with ``mujoco.mj_setConst``) when it changes by
 more than a factor of two. A settle stops when no node moved
-more than ``tol`` [m] in the last step.
+more than ``tol`` [m] in the last step. Near a buckling point, or with the
+rod pulled taut, the softest mode is far softer than that regularisation: the
+steps then shrink slowly, and a settle can stop (a step moved less than
+``tol``) well before the shape is at its equilibrium.
+
+Jacobian. :meth:`MujocoRod.equilibrium_jacobian` differentiates the
+equilibrium implicitly, as the Newton-solved rods do: ``dq/dq_c = -H^-1 B``
+with ``H`` and ``B`` the central differences of MuJoCo's forces at the
+current shape over the joints and the constrained positions (no settle is
+run, so it does not inherit the settles' ``tol``).
 
 Failures. MuJoCo answers an unstable simulation (a non-finite or huge
 acceleration, position or velocity) with a warning and silently resets the
@@ -65,7 +74,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_number, as_positive
+from .._checks import as_number, as_positive, dofs
 from ..rig import Rig
 from .asap_rod import ASAPRod
 from .base import PlantError, _as_flag, _Plant
@@ -196,6 +205,7 @@ class MujocoRod(_Plant):
         self._model = mujoco.MjModel.from_xml_string(self._xml)
         self._data = mujoco.MjData(self._model)
         self._scratch = mujoco.MjData(self._model)
+        self._probe = mujoco.MjData(self._model)
         m = self._model
         # where each free node's two slide joints and each constrained node's mocap body are
         self._free_body = np.array([m.body(f"v{k}").id for k in self.free], dtype=int)
@@ -370,6 +380,88 @@ class MujocoRod(_Plant):
                 "regularization, or move the constrained nodes by less"
             )
         return q.copy()
+
+    # -- MuJoCo's stiffness ---------------------------------------------------------------
+    def _forces(self, qpos: NDArray[np.float64], mocap: NDArray[np.float64]) -> NDArray[np.float64]:
+        """MuJoCo's passive (elastic) joint forces at a configuration, at rest (in a probe MjData)."""
+        m, pr = self._model, self._probe
+        pr.qpos[:] = qpos
+        pr.qvel[:] = 0.0
+        pr.mocap_pos[:] = mocap
+        # the stages of mj_forward that the passive forces need (a quarter of its cost)
+        mujoco.mj_kinematics(m, pr)
+        mujoco.mj_comPos(m, pr)
+        mujoco.mj_flex(m, pr)
+        mujoco.mj_tendon(m, pr)
+        mujoco.mj_passive(m, pr)
+        return pr.qfrc_passive.copy()
+
+    def _fd_steps(self) -> NDArray[np.float64]:
+        """Central-difference step of each joint: 1e-6 of the rod's length (slides), 1e-6 rad (hinges)."""
+        h = np.full(self._model.nv, 1e-6)
+        h[self._qadr] = h[self._qadr + 1] = 1e-6 * self.rest_length()
+        return h
+
+    def _stiffness(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``H = -df/dqpos`` (symmetrised) and ``B = df/d(constrained positions)`` at MuJoCo's state.
+
+        Central differences of :meth:`_forces` (every joint is one degree of
+        freedom, so ``qpos`` and the forces share their indices).
+        """
+        d = self._data
+        qpos, mocap = d.qpos.copy(), d.mocap_pos.copy()
+        nv = self._model.nv
+        H = np.empty((nv, nv))
+        for j, h in enumerate(self._fd_steps()):
+            qpos[j] += h
+            fp = self._forces(qpos, mocap)
+            qpos[j] -= 2.0 * h
+            fm = self._forces(qpos, mocap)
+            qpos[j] += h
+            H[:, j] = (fm - fp) / (2.0 * h)
+        h = 1e-6 * self.rest_length()
+        B = np.empty((nv, 2 * len(self.constrained)))
+        for k, body in enumerate(self._mocap):
+            for axis in (0, 1):
+                mocap[body, axis] += h
+                fp = self._forces(qpos, mocap)
+                mocap[body, axis] -= 2.0 * h
+                fm = self._forces(qpos, mocap)
+                mocap[body, axis] += h
+                B[:, 2 * k + axis] = (fp - fm) / (2.0 * h)
+        return 0.5 * (H + H.T), B
+
+    def equilibrium_jacobian(self) -> NDArray[np.float64]:
+        """Derivative of the equilibrium shape with respect to the constrained positions, ``(2n, 2n_c)``.
+
+        By implicit differentiation of MuJoCo's force balance ``f(q, q_c) = 0``
+        at the current (settled) shape: ``dq_f/dq_c = H^-1 B`` with ``H =
+        -df/dq`` and ``B = df/dq_c`` central differences of MuJoCo's passive
+        forces (no settle is run). Rows of the constrained nodes are the
+        identity; columns follow ``constrained`` (x then y of each node). The
+        counterpart of eq. (9) for MuJoCo's rod, as
+        :meth:`asap.ElasticRod.equilibrium_jacobian` is for the elastic rod.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(2n, 2 len(constrained))`` Jacobian (unit-free).
+
+        Raises
+        ------
+        PlantError
+            If MuJoCo's stiffness at the current shape is singular.
+        """
+        H, B = self._stiffness()
+        try:
+            X = np.linalg.solve(H, B)
+        except np.linalg.LinAlgError as exc:
+            raise PlantError("MuJoCo's stiffness is singular at the rod's current shape") from exc
+        J = np.zeros((2 * self.n, 2 * len(self.constrained)))
+        J[dofs(self.constrained), np.arange(2 * len(self.constrained))] = 1.0
+        J[2 * self.free] = X[self._qadr]
+        J[2 * self.free + 1] = X[self._qadr + 1]
+        return J
 
     def reset(self) -> None:
         """Return to the rest shape (MuJoCo's state too; the next settle starts there)."""
