@@ -671,8 +671,6 @@ class _NewtonPlant(_Plant):
         blocks = self._blocks(aux, False)
         Hff = self._asm.assemble(blocks)
         Hfc = self._asm.coupling(blocks)
-        J = np.zeros((2 * self.n, 2 * len(self.constrained)))
-        J[dofs(self.constrained), np.arange(2 * len(self.constrained))] = 1.0
-        if self._fdof.size:
-            J[self._fdof] = -self._asm.solve_any(Hff, Hfc)
-        return J
+        if not self._fdof.size:
+            return self._response(self._fdof, np.empty((0, 2 * len(self.constrained))))
+        return self._response(self._fdof, -self._asm.solve_any(Hff, Hfc))

@@ -14,7 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_flag, as_nodes, as_points, as_rest, frozen
+from .._checks import as_flag, as_nodes, as_points, as_rest, dofs, frozen
 from ..geometry import rod_length
 from ..model import check_pinned, triad_scales
 from ..rig import Rig
@@ -126,6 +126,15 @@ class _Plant:
     def reset(self) -> None:
         """Return to the rest shape (the next solve warm-starts from it)."""
         self._shape = self.rest.copy()
+
+    def _response(self, free_dofs: NDArray[np.int_], free_rows: NDArray[np.float64]) -> NDArray:
+        """An equilibrium Jacobian ``(2n, 2 n_c)``: the identity on the constrained nodes' rows
+        (columns in ``constrained`` order) and ``free_rows`` on the coordinates ``free_dofs``."""
+        J = np.zeros((2 * self.n, 2 * len(self.constrained)))
+        J[dofs(self.constrained), np.arange(2 * len(self.constrained))] = 1.0
+        if len(free_dofs):
+            J[free_dofs] = free_rows
+        return J
 
 
 def fd_equilibrium_jacobian(

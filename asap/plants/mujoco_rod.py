@@ -457,11 +457,8 @@ class MujocoRod(_Plant):
             X = np.linalg.solve(H, B)
         except np.linalg.LinAlgError as exc:
             raise PlantError("MuJoCo's stiffness is singular at the rod's current shape") from exc
-        J = np.zeros((2 * self.n, 2 * len(self.constrained)))
-        J[dofs(self.constrained), np.arange(2 * len(self.constrained))] = 1.0
-        J[2 * self.free] = X[self._qadr]
-        J[2 * self.free + 1] = X[self._qadr + 1]
-        return J
+        joints = np.column_stack([self._qadr, self._qadr + 1]).ravel()  # x, y of each free node
+        return self._response(dofs(self.free), X[joints])
 
     def reset(self) -> None:
         """Return to the rest shape (MuJoCo's state too; the next settle starts there)."""
