@@ -17,20 +17,36 @@ MuJoCo / ElasticRod, the largest distance between the two plants' shapes and
 the largest strain of the rod's length.
 The goal is a few milliseconds per warm-started settle at n = 40.
 
-Run:  python benchmarks/bench_mujoco.py
+Then the warm start itself, on the benchmark's own runs: a seeded sample of
+the stored MuJoCo test tasks (data/benchmark/tasks_mujoco.json), each run with
+every controller under every sensing condition (asap.benchmark.run_one), once
+with MuJoCo's rod warm-started from ASAP's response only (refresh_after=None)
+and once as the benchmark runs it (MuJoCo's own equilibrium Jacobian after a
+slow settle). Prints the process time and the MuJoCo steps of both, their
+ratio, and how many runs changed their outcome.
+
+Run:  python benchmarks/bench_mujoco.py [--tasks K]   (K = 8 by default, about 3 min)
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import random
 import time
 
 import numpy as np
 
 import asap
+from asap import benchmark as B
 from asap.experiments.mujoco_validation import pose_sequence, position_sequence
 from asap.plants import MujocoRod
 
 N, L, STEPS, DT = 40, 0.8, 300, 0.05
+DATA = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "benchmark"
+)
 
 
 def run(rest, rig, seq) -> None:
@@ -60,7 +76,63 @@ def run(rest, rig, seq) -> None:
     )
 
 
+def benchmark_runs(tasks, chosen, refresh_after) -> tuple[float, int, list[bool]]:
+    """Process time, MuJoCo steps and outcomes of every run of the tasks, with this warm start."""
+    defaults = MujocoRod.__init__.__kwdefaults__
+    saved, defaults["refresh_after"] = defaults["refresh_after"], refresh_after
+    steps = [0]
+    settle = MujocoRod.equilibrium
+
+    def counted(self, p):
+        out = settle(self, p)
+        steps[0] += self.steps
+        return out
+
+    MujocoRod.equilibrium = counted
+    try:
+        t0, outcomes = time.process_time(), []
+        for task in tasks:
+            for c in chosen:
+                for cond in B.CONDITIONS:
+                    outcomes.append(B.run_one(task, c, cond, params=chosen[c]).success)
+        return time.process_time() - t0, steps[0], outcomes
+    finally:
+        defaults["refresh_after"] = saved
+        MujocoRod.equilibrium = settle
+
+
+def warm_start(k: int) -> None:
+    tasks = [t for t in B.load_tasks(os.path.join(DATA, "tasks_mujoco.json")) if t.split == "test"]
+    with open(os.path.join(DATA, "results.json")) as f:
+        chosen = json.load(f)["chosen"]["mujoco"]
+    sample = random.Random(11).sample(tasks, k)
+    runs = k * len(chosen) * len(B.CONDITIONS)
+    print(
+        f"\nWarm start on {k} stored MuJoCo test tasks (seed 11), {runs} runs of 1200 steps at most:"
+    )
+    t_asap, s_asap, ok_asap = benchmark_runs(sample, chosen, None)
+    print(
+        f"   ASAP's response only:       {t_asap:7.1f} s, {s_asap:8d} MuJoCo steps, {sum(ok_asap)} succeed"
+    )
+    t_mj, s_mj, ok_mj = benchmark_runs(sample, chosen, 100)
+    print(
+        f"   MuJoCo's Jacobian when slow: {t_mj:7.1f} s, {s_mj:8d} MuJoCo steps, {sum(ok_mj)} succeed"
+    )
+    changed = sum(a != b for a, b in zip(ok_asap, ok_mj))
+    print(
+        f"   ratio: {t_asap / t_mj:.2f}x less time, {s_asap / s_mj:.2f}x fewer MuJoCo steps; "
+        f"{changed} of {runs} runs changed their outcome"
+    )
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--tasks", type=int, default=8, help="stored MuJoCo test tasks to time (default 8)"
+    )
+    k = ap.parse_args().tasks
     print(f"Cost per warm-started settle, n = {N}, L = {L} m, {STEPS} gripper motions each")
     rest = asap.imperfect_rest(asap.straight_rod(N, L), 1e-6, seed=0)
     print("\nPosition grippers at both ends (law (11)):")
@@ -69,6 +141,7 @@ def main() -> None:
     rig = asap.Rig.clamped(N)
     print("\nClamp + pose gripper (law (13)):")
     run(rest, rig, pose_sequence(rest, rig, STEPS, DT))
+    warm_start(k)
 
 
 if __name__ == "__main__":

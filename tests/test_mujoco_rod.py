@@ -119,6 +119,8 @@ def test_the_mjcf_holds_the_stiffness_mapping(clamped):
         ({"max_steps": 0}, "max_steps"),
         ({"max_steps": 2.5}, "max_steps"),
         ({"regularization": -1.0}, "regularization"),
+        ({"refresh_after": 0}, "refresh_after"),
+        ({"keep_within": 1.5}, "keep_within"),
         ({"timestep": 1e-9}, "vertex mass"),
         ({"closed": True}, "closed"),
     ],
@@ -266,6 +268,95 @@ def test_deterministic_bit_for_bit(clamped):
         )
     for a, b in zip(*runs):
         assert np.array_equal(a, b)
+
+
+@needs_mujoco
+def test_regularization_sets_the_constants_mj_setconst_would(clamped):
+    import mujoco
+
+    rest, rig, _ = clamped
+    rod = asap.plants.MujocoRod(rest, rig)
+    mu = np.linspace(3.0, 700.0, rod.free.size)
+    rod._set_regularization(mu)
+    m = rod.model
+    mine = m.body_subtreemass.copy(), m.dof_M0.copy()
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    np.testing.assert_allclose(mine[0], m.body_subtreemass, rtol=1e-14)
+    np.testing.assert_array_equal(mine[1], m.dof_M0)
+    assert m.dof_M0[rod._slides].tolist() == np.repeat(mu, 2).tolist()
+
+
+def taut_arc_motions(k=10):
+    """Ends of an arc (turning 1.5 rad) pulled 0.1 % past its length, turning 0.3 rad."""
+    rest = polygon_arc(N, L, 1.5)
+    chord = np.linalg.norm(rest[-1] - rest[0])
+    out = []
+    for s in np.linspace(0.0, 1.0, k + 1)[1:]:
+        c, a = chord + (1.001 * L - chord) * min(1.0, 2.0 * s), 0.3 * s
+        out.append(np.array([[0.0, 0.0], [c * np.cos(a), c * np.sin(a)]]))
+    return rest, asap.Rig.both_ends(N), out
+
+
+@needs_mujoco
+def test_settles_agree_with_mj_setconst_bit_for_bit(monkeypatch):
+    import mujoco
+
+    from asap.plants import mujoco_rod
+
+    rest, rig, motions = taut_arc_motions()
+    mine = asap.plants.MujocoRod(rest, rig, EA=4e5)
+    shapes = [mine.equilibrium(p) for p in motions]
+
+    def with_setconst(self, mu):
+        self._model.body_mass[self._free_body] = mu * self.timestep**2
+        mujoco.mj_setConst(self._model, mujoco.MjData(self._model))
+        self._mu = mu.copy()
+
+    monkeypatch.setattr(mujoco_rod.MujocoRod, "_set_regularization", with_setconst)
+    theirs = asap.plants.MujocoRod(rest, rig, EA=4e5)
+    for p, q in zip(motions, shapes):
+        assert np.array_equal(theirs.equilibrium(p), q)
+
+
+@needs_mujoco
+def test_a_slow_settle_warm_starts_the_next_from_mujocos_jacobian():
+    rest, rig, motions = taut_arc_motions()
+    tight = asap.plants.MujocoRod(rest, rig, EA=4e5, tol=1e-12, max_steps=400000)
+    refs = [tight.equilibrium(p) for p in motions]
+    runs = {}
+    for refresh in (None, 30):
+        rod = asap.plants.MujocoRod(rest, rig, EA=4e5, refresh_after=refresh)
+        steps, errors = [], []
+        for p, ref in zip(motions, refs):
+            q = rod.equilibrium(p)
+            steps.append(rod.steps)
+            errors.append(np.abs(q - ref).max())
+            if refresh is not None and rod.steps > refresh:
+                # the cache is MuJoCo's equilibrium Jacobian at the settled shape
+                np.testing.assert_array_equal(rod._warm, rod.equilibrium_jacobian())
+        runs[refresh] = steps, errors
+        assert (rod._warm is None) == (refresh is None)
+        rod.reset()
+        assert rod._warm is None
+    (cold, cold_err), (warm, warm_err) = runs[None], runs[30]
+    slow = next(i for i, s in enumerate(cold) if s > 30)  # the first slow settle
+    assert cold[: slow + 1] == warm[: slow + 1]  # ASAP's start until then
+    assert sum(warm[slow + 1 :]) < 0.7 * sum(cold[slow + 1 :])
+    assert max(warm_err) <= 1.1 * max(cold_err) and max(warm_err) < 1e-4
+
+
+@needs_mujoco
+def test_a_cached_jacobian_that_predicts_badly_is_dropped():
+    rest, rig, motions = taut_arc_motions()
+    rod = asap.plants.MujocoRod(rest, rig, EA=4e5, refresh_after=90, keep_within=1)
+    cached = False
+    for p in motions:
+        had = rod._warm is not None
+        rod.equilibrium(p)
+        if had and 1 < rod.steps <= 90:
+            assert rod._warm is None
+            cached = True
+    assert cached  # the case happened
 
 
 # -- the equilibrium Jacobian ------------------------------------------------------------

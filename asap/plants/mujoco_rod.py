@@ -50,6 +50,19 @@ rod pulled taut, the softest mode is far softer than that regularisation: the
 steps then shrink slowly, and a settle can stop (a step moved less than
 ``tol``) well before the shape is at its equilibrium.
 
+Warm start. A settle starts from the current shape moved by a linear response
+to the motion of the constrained nodes: ASAP's (the equilibrium behind eq. (9)),
+or, after a slow settle, MuJoCo's own. A settle that took more than
+``refresh_after`` steps caches :meth:`MujocoRod.equilibrium_jacobian` at its
+end (it costs about as much as 80 steps); the next settles start from that
+Jacobian's prediction, until one of them takes more than ``keep_within`` steps
+(the cached Jacobian no longer predicts well) and ASAP's response is used
+again. :meth:`MujocoRod.reset` drops the cache; setting :attr:`shape` does not
+(the robot's strain limit sets the shape back and settles again from nearby).
+Where the rod is taut, ASAP (which does not resist stretching) predicts badly
+and the settles from it are long; from MuJoCo's Jacobian they take a few
+steps and end closer to the equilibrium.
+
 Jacobian. :meth:`MujocoRod.equilibrium_jacobian` differentiates the
 equilibrium implicitly, as the Newton-solved rods do: ``dq/dq_c = -H^-1 B``
 with ``H`` and ``B`` the central differences of MuJoCo's forces at the
@@ -96,6 +109,13 @@ def _num(x: float) -> str:
     return f"{float(x):.17g}"
 
 
+def _step_count(value: Any, name: str) -> int:
+    steps = as_number(value, name)
+    if steps != int(steps) or steps < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(steps)
+
+
 class MujocoRod(_Plant):
     """MuJoCo's planar discrete elastic rod (bending by flex elasticity, stretching by tendons).
 
@@ -134,12 +154,20 @@ class MujocoRod(_Plant):
     strict : bool, optional
         Whether a settle that reaches ``max_steps`` raises
         :class:`asap.PlantError` (default) or returns with ``converged`` False.
+    refresh_after : int or None, optional
+        A settle that takes more than this many steps caches MuJoCo's
+        equilibrium Jacobian to warm-start the next settles (see the module
+        docstring); ``None`` always warm-starts from ASAP's response.
+    keep_within : int, optional
+        A settle warm-started from the cached Jacobian that takes more steps
+        than this (and no more than ``refresh_after``) drops the cache.
 
     Raises
     ------
     ValueError
-        If a stiffness, the radius, ``tol``, ``max_steps``, ``regularization``
-        or ``timestep`` is not positive and finite, if ``regularization *
+        If a stiffness, the radius, ``tol``, ``max_steps``, ``regularization``,
+        ``timestep``, ``refresh_after`` or ``keep_within`` is not positive and
+        finite (step counts: positive integers), if ``regularization *
         timestep**2`` (the vertex mass) is below 1e-12, for a closed rod, or if
         the constrained nodes do not pin the rod.
     ImportError
@@ -169,6 +197,8 @@ class MujocoRod(_Plant):
         regularization: float = 1.0,
         timestep: float = 1.0,
         strict: bool = True,
+        refresh_after: int | None = 100,
+        keep_within: int = 15,
     ) -> None:
         super().__init__(rest, constrained, closed)
         if self.closed:
@@ -182,10 +212,11 @@ class MujocoRod(_Plant):
         self.tol = as_positive(tol, "tol")
         self.regularization = as_positive(regularization, "regularization")
         self.timestep = as_positive(timestep, "timestep")
-        steps = as_number(max_steps, "max_steps")
-        if steps != int(steps) or steps < 1:
-            raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-        self.max_steps = int(steps)
+        self.max_steps = _step_count(max_steps, "max_steps")
+        self.refresh_after = (
+            None if refresh_after is None else _step_count(refresh_after, "refresh_after")
+        )
+        self.keep_within = _step_count(keep_within, "keep_within")
         self.strict = _as_flag(strict, "strict")
         if self.regularization * self.timestep**2 < 1e-12:
             raise ValueError(
@@ -204,13 +235,14 @@ class MujocoRod(_Plant):
         self._xml = self._mjcf()
         self._model = mujoco.MjModel.from_xml_string(self._xml)
         self._data = mujoco.MjData(self._model)
-        self._scratch = mujoco.MjData(self._model)
         self._probe = mujoco.MjData(self._model)
         m = self._model
         # where each free node's two slide joints and each constrained node's mocap body are
         self._free_body = np.array([m.body(f"v{k}").id for k in self.free], dtype=int)
         self._qadr = np.array([m.jnt_qposadr[m.body_jntadr[b]] for b in self._free_body], dtype=int)
         self._origin = self.rest[self.free].copy()
+        # the x and y slides of each free node, in the order of free
+        self._slides = np.column_stack([self._qadr, self._qadr + 1]).ravel()
         mocap_of_node = {k: int(m.body_mocapid[m.body(f"v{k}").id]) for k in self.constrained}
         self._mocap = np.array([mocap_of_node[k] for k in self.constrained], dtype=int)
         self._warnings = [
@@ -219,6 +251,7 @@ class MujocoRod(_Plant):
             mujoco.mjtWarning.mjWARN_BADQVEL,
         ]
         self._asap = ASAPRod(self.rest, self.constrained, self.closed)
+        self._warm: NDArray[np.float64] | None = None  # cached equilibrium Jacobian (warm start)
         self._mu = np.zeros(self.free.size)
         self._set_regularization(np.full(self.free.size, self.regularization))
         self.steps, self.settle_time, self.last_move = 0, 0.0, 0.0
@@ -289,10 +322,21 @@ class MujocoRod(_Plant):
 
     # -- settling ------------------------------------------------------------------------
     def _set_regularization(self, mu: NDArray[np.float64]) -> None:
-        """Vertex masses ``mu h^2`` (recomputed constants in a scratch MjData)."""
+        """Vertex masses ``mu h^2``, and the constants of ``mujoco.mj_setConst`` that depend on them.
+
+        A free node's body is a child of the world with two slide joints, so
+        its subtree mass and the diagonal ``dof_M0`` of its joints are its mass
+        (the world's subtree mass is the total). The constants ``mj_setConst``
+        also recomputes (the ``invweight0`` fields) only scale constraints,
+        and the model has none.
+        """
         m = self._model
-        m.body_mass[self._free_body] = mu * self.timestep**2
-        mujoco.mj_setConst(m, self._scratch)
+        w = mu * self.timestep**2
+        m.body_mass[self._free_body] = w
+        m.body_subtreemass[self._free_body] = w
+        m.body_subtreemass[0] = m.body_mass.sum()
+        m.dof_M0[self._qadr] = w
+        m.dof_M0[self._qadr + 1] = w
         self._mu = mu.copy()
 
     def _tension_stiffness(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -311,10 +355,11 @@ class MujocoRod(_Plant):
     def equilibrium(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:
         """The ``(n, 2)`` quasi-static shape with the constrained nodes held at the given positions.
 
-        Warm-started from the current :attr:`shape` moved by the linear ASAP
-        response to the new constrained positions; then MuJoCo steps with the
-        velocities zeroed before each step until no node moves more than
-        ``tol`` in a step.
+        Warm-started from the current :attr:`shape` moved by a linear response
+        to the new constrained positions (ASAP's, or MuJoCo's cached
+        equilibrium Jacobian after a slow settle: see the module docstring);
+        then MuJoCo steps with the velocities zeroed before each step until no
+        node moves more than ``tol`` in a step.
 
         Parameters
         ----------
@@ -338,40 +383,57 @@ class MujocoRod(_Plant):
         p = self._positions(constrained_positions)
         m, d = self._model, self._data
         prev = self._shape
-        guess = self._asap._settle(p - prev[self.constrained]) + prev
+        motion = p - prev[self.constrained]
+        warm = self._warm
+        if warm is None:
+            guess = self._asap._settle(motion) + prev
+        else:
+            guess = (warm @ motion.ravel()).reshape(-1, 2) + prev
         guess[self.constrained] = p
         d.mocap_pos[self._mocap, 0] = p[:, 0]
         d.mocap_pos[self._mocap, 1] = p[:, 1]
-        d.qpos[self._qadr] = guess[self.free, 0] - self._origin[:, 0]
-        d.qpos[self._qadr + 1] = guess[self.free, 1] - self._origin[:, 1]
+        slides = self._slides
+        x = (guess[self.free] - self._origin).ravel()
+        d.qpos[slides] = x
         warned = self._warning_count()
         q = guess
         converged, move, steps = False, np.inf, 0
-        for steps in range(1, self.max_steps + 1):
+        while steps < self.max_steps:
+            steps += 1
             mu = self._tension_stiffness(q)
             if np.any((mu > 2.0 * self._mu) | (mu < 0.5 * self._mu)):
                 self._set_regularization(mu)
             d.qvel[:] = 0.0
             mujoco.mj_step(m, d)
-            if self._warning_count() != warned or not np.all(np.isfinite(d.qpos)):
-                self._shape = prev
-                self.converged, self.steps = False, steps
-                self.settle_time = time.perf_counter() - t0
-                raise PlantError(
-                    f"MuJoCo's simulation of the rod became unstable at step {steps} of a settle "
-                    "(MuJoCo would silently reset it to the rest shape): the stiffness, the "
-                    "time step or the motion of the constrained nodes is too large"
-                )
-            new = q.copy()
-            new[self.free, 0] = self._origin[:, 0] + d.qpos[self._qadr]
-            new[self.free, 1] = self._origin[:, 1] + d.qpos[self._qadr + 1]
-            move = float(np.abs(new - q).max())
-            q = new
+            new = d.qpos[slides]
+            move = float(np.abs(new - x).max())
+            x = new
+            q[self.free] = self._origin + x.reshape(-1, 2)
             if move <= self.tol:
                 converged = True
                 break
+            if move != move:  # NaN: MuJoCo will not recover
+                break
+        # MuJoCo resets an unstable simulation to qpos0 and goes on: its warnings tell
+        if self._warning_count() != warned or not np.all(np.isfinite(q)):
+            self._shape = prev
+            self._warm = None
+            self.converged, self.steps = False, steps
+            self.settle_time = time.perf_counter() - t0
+            raise PlantError(
+                f"MuJoCo's simulation of the rod became unstable in a settle of {steps} steps "
+                "(MuJoCo silently reset it to the rest shape): the stiffness, the time step or "
+                "the motion of the constrained nodes is too large"
+            )
         self._shape = q
         self.converged, self.steps, self.last_move = converged, steps, move
+        if self.refresh_after is not None and steps > self.refresh_after:
+            try:
+                self._warm = self.equilibrium_jacobian()
+            except PlantError:
+                self._warm = None
+        elif warm is not None and steps > self.keep_within:
+            self._warm = None
         self.settle_time = time.perf_counter() - t0
         if not converged and self.strict:
             raise PlantError(
@@ -457,11 +519,11 @@ class MujocoRod(_Plant):
             X = np.linalg.solve(H, B)
         except np.linalg.LinAlgError as exc:
             raise PlantError("MuJoCo's stiffness is singular at the rod's current shape") from exc
-        joints = np.column_stack([self._qadr, self._qadr + 1]).ravel()  # x, y of each free node
-        return self._response(dofs(self.free), X[joints])
+        return self._response(dofs(self.free), X[self._slides])
 
     def reset(self) -> None:
         """Return to the rest shape (MuJoCo's state too; the next settle starts there)."""
         super().reset()
+        self._warm = None
         mujoco.mj_resetData(self._model, self._data)
         self._set_regularization(np.full(self.free.size, self.regularization))
