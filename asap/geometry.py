@@ -199,7 +199,11 @@ def rod_length(q: ArrayLike, closed: bool = False) -> float:
     float
         The length [m].
     """
-    x = as_points(q, "shape q", min_nodes=2)
+    return _polyline_length(as_points(q, "shape q", min_nodes=2), closed)
+
+
+def _polyline_length(x: NDArray[np.float64], closed: bool) -> float:
+    """:func:`rod_length` of an already checked ``(n, 2)`` array."""
     seg = np.diff(x, axis=0, append=x[:1]) if closed else np.diff(x, axis=0)
     return float(np.sum(np.hypot(seg[:, 0], seg[:, 1])))
 

@@ -42,15 +42,23 @@ def _centered(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return p - p.mean(axis=1, keepdims=True)
 
 
-def _similarity_terms(q: np.ndarray, c: np.ndarray, tri: np.ndarray):
+def _rest_terms(c: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rest shape's part of :func:`_similarity_terms`: centered triads and ``|c|^2``."""
+    cb = _centered(c, tri)
+    return cb, np.einsum("mij,mij->m", cb, cb)
+
+
+def _similarity_terms(
+    q: np.ndarray, c: np.ndarray, tri: np.ndarray, rest: tuple[np.ndarray, np.ndarray] | None = None
+):
     """Centered triads and the least-squares similarity H_k = [[a, -b], [b, a]].
 
     ``a = sum c_i . q_i / |c|^2`` and ``b = sum c_i x q_i / |c|^2`` over the
     centered nodes of each triad (the closed form of the fit in eq. (1)).
+    ``rest``: :func:`_rest_terms` of ``c``, if already computed.
     """
     qb = _centered(q, tri)
-    cb = _centered(c, tri)
-    cc = np.einsum("mij,mij->m", cb, cb)
+    cb, cc = _rest_terms(c, tri) if rest is None else rest
     dot = np.einsum("mij,mij->m", cb, qb)
     cross = np.einsum("mi,mi->m", cb[..., 0], qb[..., 1]) - np.einsum(
         "mi,mi->m", cb[..., 1], qb[..., 0]

@@ -219,7 +219,14 @@ def test_scales_and_length_of_the_current_shape():
     held, pos = grip_case("pose pairs", c, rng)
     rod = asap.ARAPRod(c, held)
     q = rod.equilibrium(pos)
-    np.testing.assert_allclose(rod.scales(), asap.triad_scales(q, c), rtol=1e-13)
+    # the plant computes the rest shape's part once: the same numbers as the function, exactly
+    np.testing.assert_array_equal(rod.scales(), asap.triad_scales(q, c))
+    assert rod.length() == asap.rod_length(q)
+    ring = asap.arc_rod(16, 1.0, 2 * np.pi * 15 / 16)
+    closed = asap.ARAPRod(ring, [0, 8], closed=True)
+    closed.shape = ring + 0.01 * rng.standard_normal(ring.shape)
+    np.testing.assert_array_equal(closed.scales(), asap.triad_scales(closed.shape, ring, True))
+    assert closed.length() == asap.rod_length(closed.shape, True)
     np.testing.assert_allclose(rod.scales(), ref_energies(q, c)[2], rtol=1e-9)  # least-squares fit
     seg = np.diff(q, axis=0)
     assert rod.length() == pytest.approx(float(np.sum(np.sqrt((seg**2).sum(axis=1)))), rel=1e-13)

@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._checks import as_flag, as_nodes, as_points, as_rest, dofs, frozen
-from ..geometry import rod_length
-from ..model import check_pinned, triad_scales
+from ..geometry import _polyline_length, rod_length, triads
+from ..model import _rest_terms, _similarity_terms, check_pinned
 from ..rig import Rig
 
 __all__ = ["Plant", "PlantError", "fd_equilibrium_jacobian"]
@@ -94,6 +94,9 @@ class _Plant:
         mask[self.constrained] = False
         self.free = np.flatnonzero(mask)
         self._shape = self.rest.copy()
+        # the rest shape's part of the triad scales, computed once (scales() runs every step)
+        self._triads = triads(n, self.closed)
+        self._rest_terms = _rest_terms(self.rest, self._triads)
 
     @property
     def shape(self) -> NDArray[np.float64]:
@@ -112,12 +115,13 @@ class _Plant:
         return as_points(constrained_positions, "constrained_positions", n=len(self.constrained))
 
     def scales(self) -> NDArray[np.float64]:
-        """Triad scales s_k (eq. (14)) of the current shape."""
-        return triad_scales(self._shape, self.rest, self.closed)
+        """Triad scales s_k (eq. (14)) of the current shape (:func:`asap.triad_scales`)."""
+        _, _, _, a, b = _similarity_terms(self._shape, self.rest, self._triads, self._rest_terms)
+        return np.hypot(a, b)
 
     def length(self) -> float:
         """Length of the current shape's polyline."""
-        return rod_length(self._shape, self.closed)
+        return _polyline_length(self._shape, self.closed)
 
     def rest_length(self) -> float:
         """Length of the rest shape's polyline."""

@@ -173,39 +173,49 @@ class ElasticRod(_NewtonPlant):
     def _energy_grad(self, x: np.ndarray):
         q = x.reshape(-1, 2)
         with np.errstate(all="ignore"):  # a zero-length edge: outside the energy's domain
-            e = q[self._edges[:, 1]] - q[self._edges[:, 0]]
+            # an open rod's edges and hinges are consecutive nodes: slices, not gathers
+            e = q[1:] - q[:-1] if not self.closed else q[self._edges[:, 1]] - q[self._edges[:, 0]]
             le = np.hypot(e[:, 0], e[:, 1])
             ehat = e / le[:, None]
             strain = le - self._l
             ks = self._ks
-            a, b = e[self._ea], e[self._eb]
+            a, b = (e[:-1], e[1:]) if not self.closed else (e[self._ea], e[self._eb])
             la2 = np.einsum("ij,ij->i", a, a)
             lb2 = np.einsum("ij,ij->i", b, b)
             phi = self._turning(a, b)
             dphi = phi - self._phibar
             kb = self._kb
             work = self._fvec * x
-            Es = 0.5 * float(np.sum(ks * strain**2))
-            Eb = 0.5 * float(np.sum(kb * dphi**2))
+            Es = 0.5 * float((ks * strain**2).sum())
+            Eb = 0.5 * float((kb * dphi**2).sum())
             E = Es + Eb - float(work.sum())
             # round-off: of |e| (relative eps), of phi and of each work term
-            terms = Es + Eb + float(np.sum(ks * np.abs(strain) * le))
-            terms += float(np.sum(kb * np.abs(dphi) * (np.abs(phi) + np.abs(self._phibar))))
+            terms = Es + Eb + float((ks * np.abs(strain) * le).sum())
+            terms += float((kb * np.abs(dphi) * (np.abs(phi) + np.abs(self._phibar))).sum())
             noise = 8.0 * EPS * (terms + float(np.abs(work).sum()))
             if not (np.isfinite(E) and le.min() > 0):
                 return np.inf, np.inf, np.full_like(x, np.nan), None
             # stretching gradient on the two edge nodes
             fe = (ks * strain)[:, None] * ehat
             g = np.zeros_like(q)
-            np.add.at(g, self._edges[:, 0], -fe)
-            np.add.at(g, self._edges[:, 1], fe)
+            if not self.closed:  # the same sums in the same order as np.add.at
+                g[:-1] -= fe
+                g[1:] += fe
+            else:
+                np.add.at(g, self._edges[:, 0], -fe)
+                np.add.at(g, self._edges[:, 1], fe)
             # bending: dphi/da = -S a/|a|^2, dphi/db = S b/|b|^2
             Sa = a @ S.T / la2[:, None]
             Sb = b @ S.T / lb2[:, None]
             gphi = np.stack([Sa, -Sa - Sb, Sb], axis=1)  # (h, 3, 2) w.r.t. nodes i-1, i, i+1
             gb = (kb * dphi)[:, None, None] * gphi
-            for k in range(3):
-                np.add.at(g, self._hinges[:, k], gb[:, k])
+            if not self.closed:
+                g[:-2] += gb[:, 0]
+                g[1:-1] += gb[:, 1]
+                g[2:] += gb[:, 2]
+            else:
+                for k in range(3):
+                    np.add.at(g, self._hinges[:, k], gb[:, k])
         g = g.ravel() - self._fvec
         return E, noise, g, (ehat, le, ks, strain, a, b, la2, lb2, gphi, kb, dphi)
 
