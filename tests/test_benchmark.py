@@ -480,6 +480,7 @@ def test_run_one_measures_what_it_says(arap_tasks):
     )
     assert (result.controller, result.condition, result.params) == ("dr", "delay", {"k": 2.0})
     assert result.sensed_nodes == len(task.servoed) and result.step_time_us > 0
+    assert result.run_time_s > 0  # the process time of the run, set by run_one
     assert B.run_one(task, "arap", "clean", SHORT, steps=2).sensed_nodes == N
 
 

@@ -48,6 +48,7 @@ def run(plant="arap", task=0, controller="asap", condition="clean", success=True
         max_compression=0.0,
         step_time_us=30.0,
         sensed_nodes=1,
+        run_time_s=0.5,
         blocked=False,
         split="test",
         params={},
@@ -482,6 +483,7 @@ def test_load_results_names_a_missing_key(tmp_path, missing):
         (lambda p: p["results"][0].update(success=1), "run 0 has a non-boolean 'success'"),
         (lambda p: p["results"][0].update(blocked=None), "run 0 has a non-boolean 'blocked'"),
         (lambda p: p["results"][3].update(final_error=None), "run 3 has a non-numeric 'final_"),
+        (lambda p: p["results"][2].update(run_time_s="1 s"), "run 2 has a non-numeric 'run_time"),
         (lambda p: p["settings"].pop("EA"), "benchmark settings must be a dict"),
         (lambda p: p["settings"]["loop"].update(steps=2.5), "steps must be a whole number"),
     ],
@@ -504,9 +506,10 @@ def test_write_results_checks_before_writing(tmp_path):
 
 def test_same_result_compares_every_deterministic_field_and_nothing_else():
     assert set(B.DETERMINISTIC_FIELDS) <= {f.name for f in dataclasses.fields(B.Result)}
-    assert "step_time_us" not in B.DETERMINISTIC_FIELDS
+    assert not set(B.TIMING_FIELDS) & set(B.DETERMINISTIC_FIELDS)
+    assert set(B.TIMING_FIELDS) <= {f.name for f in dataclasses.fields(B.Result)}
     a = run(steps=12, final_error=1e-4, path_length=0.3, max_stretch=0.01, sensed_nodes=2)
-    assert B.same_result(a, dict(a, step_time_us=99.0))  # timings may differ
+    assert B.same_result(a, dict(a, step_time_us=99.0, run_time_s=5.0))  # timings may differ
     assert B.same_result(a, dict(a, final_error=1e-4 * (1 + 1e-9)))  # round-off
     changes = {
         "success": False,

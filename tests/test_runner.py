@@ -270,8 +270,8 @@ def test_a_small_suite_gives_the_same_results_on_two_workers(by_value, small_sui
         )
         for key in B.DETERMINISTIC_FIELDS:
             assert a[key] == b[key], (key, a, b)  # exactly equal, floats too
-        assert {k: v for k, v in a.items() if k != "step_time_us"} == {
-            k: v for k, v in b.items() if k != "step_time_us"
+        assert {k: v for k, v in a.items() if k not in B.TIMING_FIELDS} == {
+            k: v for k, v in b.items() if k not in B.TIMING_FIELDS
         }
 
 
@@ -326,8 +326,8 @@ def test_run_suite_on_the_cluster_matches_run_suite_in_process(cluster):
     assert len(serial["results"]) == len(remote["results"]) == runs
     assert serial["chosen"] == remote["chosen"] and serial["sweeps"] == remote["sweeps"]
     for a, b in zip(serial["results"], remote["results"]):
-        assert {k: v for k, v in a.items() if k != "step_time_us"} == {
-            k: v for k, v in b.items() if k != "step_time_us"
+        assert {k: v for k, v in a.items() if k not in B.TIMING_FIELDS} == {
+            k: v for k, v in b.items() if k not in B.TIMING_FIELDS
         }
     assert serial["machine"]["workers"][0]["processes"] == 1
     assert sum(e["processes"] for e in remote["machine"]["workers"]) in (1, 2)

@@ -10,6 +10,7 @@ from ..control import CONTROLLERS
 from .results import (
     DETERMINISTIC_FIELDS,
     RESULT_KEYS,
+    TIMING_FIELDS,
     budget_curve,
     grouped,
     headline,
@@ -81,6 +82,7 @@ __all__ = [
     "STEP_BUDGET",
     "SUCCESS_TOL",
     "TEST_SEED",
+    "TIMING_FIELDS",
     "TUNING_CONDITIONS",
     "TUNING_SEED",
     "TUNING_STEPS",

@@ -19,6 +19,7 @@ from .tasks import BUDGETS, PLANTS, STEP_BUDGET, TEST_SEED, TUNING_SEED, Setting
 __all__ = [
     "DETERMINISTIC_FIELDS",
     "RESULT_KEYS",
+    "TIMING_FIELDS",
     "budget_curve",
     "grouped",
     "headline",
@@ -48,6 +49,8 @@ DETERMINISTIC_FIELDS = (
     "blocked",
 )  # fmt: skip
 """Result fields that a re-run must reproduce (timings are not among them)."""
+TIMING_FIELDS = ("step_time_us", "run_time_s")
+"""Result fields that are measured times (they differ from run to run and machine to machine)."""
 
 _RESULT_FIELDS = {f.name: f.type for f in fields(Result)}
 
@@ -183,7 +186,7 @@ def _check_payload(payload: object, path: str) -> None:
         for key in ("task", "steps", "sensed_nodes"):
             if isinstance(r[key], bool) or not isinstance(r[key], int):
                 raise ValueError(f"{path}: run {i} has a non-integer {key!r}")
-        for key in ("final_error", "path_length", "max_stretch", "max_compression", "step_time_us"):
+        for key in ("final_error", "path_length", "max_stretch", "max_compression", *TIMING_FIELDS):
             if isinstance(r[key], bool) or not isinstance(r[key], (int, float)):
                 raise ValueError(f"{path}: run {i} has a non-numeric {key!r}")
     sw = payload["tuning_setup"]

@@ -92,6 +92,7 @@ class Result:
     max_compression: float  # largest edge compression over the run (> 0: compressed)
     step_time_us: float  # median controller compute time per step [us]
     sensed_nodes: int
+    run_time_s: float = 0.0  # process time of the whole run, plant and controller [s]
     blocked: bool = False  # the strain limit stopped the robot
     split: str = "test"
     params: dict = field(default_factory=dict)
@@ -134,6 +135,7 @@ def run_one(
     """
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}: use one of {', '.join(CONDITIONS)}")
+    started = time.process_time()
     params = dict(params or {})
     rest = task.rest(settings)
     rig = task.rig
@@ -166,6 +168,7 @@ def run_one(
         max_compression=float(max(0.0, -strain.min())),
         step_time_us=float(1e6 * np.median(rec.compute_time)) if rec.steps else 0.0,
         sensed_nodes=int(ctrl.sensed_nodes),
+        run_time_s=time.process_time() - started,
         blocked=bool(rec.blocked),
         split=task.split,
         params=params,
