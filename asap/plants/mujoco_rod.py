@@ -54,7 +54,7 @@ Warm start. A settle starts from the current shape moved by a linear response
 to the motion of the constrained nodes: ASAP's (the equilibrium behind eq. (9)),
 or, after a slow settle, MuJoCo's own. A settle that took more than
 ``refresh_after`` steps caches :meth:`MujocoRod.equilibrium_jacobian` at its
-end (it costs about as much as 80 steps); the next settles start from that
+end (it costs about as much as 30 steps); the next settles start from that
 Jacobian's prediction, until one of them takes more than ``keep_within`` steps
 (the cached Jacobian no longer predicts well) and ASAP's response is used
 again. :meth:`MujocoRod.reset` drops the cache; setting :attr:`shape` does not
@@ -67,7 +67,10 @@ Jacobian. :meth:`MujocoRod.equilibrium_jacobian` differentiates the
 equilibrium implicitly, as the Newton-solved rods do: ``dq/dq_c = -H^-1 B``
 with ``H`` and ``B`` the central differences of MuJoCo's forces at the
 current shape over the joints and the constrained positions (no settle is
-run, so it does not inherit the settles' ``tol``).
+run, so it does not inherit the settles' ``tol``). A joint's force depends
+only on the joints of nearby nodes, so joints far enough apart are moved
+together in one difference (about 25 groups of the 111 joints of a 40-node
+rod), found once per plant from one full difference at a generic shape.
 
 Failures. MuJoCo answers an unstable simulation (a non-finite or huge
 acceleration, position or velocity) with a warning and silently resets the
@@ -252,6 +255,7 @@ class MujocoRod(_Plant):
         ]
         self._asap = ASAPRod(self.rest, self.constrained, self.closed)
         self._warm: NDArray[np.float64] | None = None  # cached equilibrium Jacobian (warm start)
+        self._groups: list | None = None  # of the central differences (_fd_groups)
         self._mu = np.zeros(self.free.size)
         self._set_regularization(np.full(self.free.size, self.regularization))
         self.steps, self.settle_time, self.last_move = 0, 0.0, 0.0
@@ -464,33 +468,82 @@ class MujocoRod(_Plant):
         h[self._qadr] = h[self._qadr + 1] = 1e-6 * self.rest_length()
         return h
 
+    def _fd_groups(self) -> list[tuple[NDArray[np.int_], list[NDArray[np.int_]]]]:
+        """Joints whose central differences can share force evaluations, with the rows each one sets.
+
+        A joint's force depends only on the joints of nearby nodes and edges, so
+        joints whose columns of ``H`` share no row are perturbed together
+        (Curtis, Powell and Reid's compression of a sparse Jacobian). The
+        pattern is that of one full central difference at a generic shape (the
+        rest with every joint moved by a seeded random amount), taken
+        symmetric; it depends only on the model's topology, and is found once
+        per plant, on first use.
+        """
+        if self._groups is None:
+            m = self._model
+            nv = m.nv
+            h = self._fd_steps()
+            rng = np.random.default_rng(0)
+            generic = m.qpos0 + rng.uniform(-1.0, 1.0, nv) * 1e4 * h  # 1 % of L, 0.01 rad
+            mocap = np.zeros((m.nmocap, 3))
+            mocap[self._mocap, :2] = self.rest[self.constrained]
+            pattern = np.zeros((nv, nv), dtype=bool)
+            for j in range(nv):
+                x = generic.copy()
+                x[j] += h[j]
+                fp = self._forces(x, mocap)
+                x[j] = generic[j] - h[j]
+                pattern[:, j] = fp != self._forces(x, mocap)
+            pattern |= pattern.T
+            pattern[np.arange(nv), np.arange(nv)] = True
+            groups: list[list[int]] = []
+            covered: list[NDArray[np.bool_]] = []
+            for j in range(nv):  # greedy colouring: the first group none of whose rows j touches
+                for g, rows in zip(groups, covered):
+                    if not (rows & pattern[:, j]).any():
+                        g.append(j)
+                        rows |= pattern[:, j]
+                        break
+                else:
+                    groups.append([j])
+                    covered.append(pattern[:, j].copy())
+            self._groups = [
+                (np.array(g), [np.flatnonzero(pattern[:, j]) for j in g]) for g in groups
+            ]
+        return self._groups
+
     def _stiffness(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``H = -df/dqpos`` (symmetrised) and ``B = df/d(constrained positions)`` at MuJoCo's state.
 
         Central differences of :meth:`_forces` (every joint is one degree of
-        freedom, so ``qpos`` and the forces share their indices).
+        freedom, so ``qpos`` and the forces share their indices), the joints of
+        one of :meth:`_fd_groups` moved together: each column is the one a
+        difference of that joint alone gives, at a fifth of the evaluations.
         """
         d = self._data
         qpos, mocap = d.qpos.copy(), d.mocap_pos.copy()
         nv = self._model.nv
-        H = np.empty((nv, nv))
-        for j, h in enumerate(self._fd_steps()):
-            qpos[j] += h
-            fp = self._forces(qpos, mocap)
-            qpos[j] -= 2.0 * h
-            fm = self._forces(qpos, mocap)
-            qpos[j] += h
-            H[:, j] = (fm - fp) / (2.0 * h)
-        h = 1e-6 * self.rest_length()
+        h = self._fd_steps()
+        H = np.zeros((nv, nv))
+        x = qpos.copy()
+        for cols, rows in self._fd_groups():
+            x[cols] = qpos[cols] + h[cols]
+            fp = self._forces(x, mocap)
+            x[cols] = qpos[cols] - h[cols]
+            fm = self._forces(x, mocap)
+            x[cols] = qpos[cols]
+            for j, r in zip(cols, rows):
+                H[r, j] = (fm[r] - fp[r]) / (2.0 * h[j])
+        step = 1e-6 * self.rest_length()
         B = np.empty((nv, 2 * len(self.constrained)))
         for k, body in enumerate(self._mocap):
             for axis in (0, 1):
-                mocap[body, axis] += h
+                mocap[body, axis] += step
                 fp = self._forces(qpos, mocap)
-                mocap[body, axis] -= 2.0 * h
+                mocap[body, axis] -= 2.0 * step
                 fm = self._forces(qpos, mocap)
-                mocap[body, axis] += h
-                B[:, 2 * k + axis] = (fp - fm) / (2.0 * h)
+                mocap[body, axis] += step
+                B[:, 2 * k + axis] = (fp - fm) / (2.0 * step)
         return 0.5 * (H + H.T), B
 
     def equilibrium_jacobian(self) -> NDArray[np.float64]:
