@@ -287,6 +287,8 @@ def test_generate_tasks_names_a_bad_argument(kw, word):
         (dict(EA="4e5"), "Settings EA"),
         (dict(EI=1j), "Settings EI"),
         (dict(loop={}), "Settings loop"),
+        (dict(settle_steps=0), "Settings settle_steps"),
+        (dict(settle_steps=2.5), "Settings settle_steps"),
     ],
 )
 def test_settings_name_a_bad_field(kw, word):

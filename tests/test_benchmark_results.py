@@ -50,6 +50,7 @@ def run(plant="arap", task=0, controller="asap", condition="clean", success=True
         sensed_nodes=1,
         run_time_s=0.5,
         blocked=False,
+        unsettled=0,
         split="test",
         params={},
     )
@@ -482,6 +483,7 @@ def test_load_results_names_a_missing_key(tmp_path, missing):
         (lambda p: p["results"][2].update(task=True), "run 2 has a non-integer 'task'"),
         (lambda p: p["results"][0].update(success=1), "run 0 has a non-boolean 'success'"),
         (lambda p: p["results"][0].update(blocked=None), "run 0 has a non-boolean 'blocked'"),
+        (lambda p: p["results"][1].update(unsettled=0.5), "run 1 has a non-integer 'unsettled'"),
         (lambda p: p["results"][3].update(final_error=None), "run 3 has a non-numeric 'final_"),
         (lambda p: p["results"][2].update(run_time_s="1 s"), "run 2 has a non-numeric 'run_time"),
         (lambda p: p["settings"].pop("EA"), "benchmark settings must be a dict"),
@@ -520,6 +522,7 @@ def test_same_result_compares_every_deterministic_field_and_nothing_else():
         "max_compression": 0.001,
         "sensed_nodes": 40,
         "blocked": True,
+        "unsettled": 3,
     }
     assert set(changes) == set(B.DETERMINISTIC_FIELDS)
     for k, v in changes.items():

@@ -431,3 +431,68 @@ def test_closed_loop_law_13_converges(clamped):
         asap.LoopSettings(dt=0.1, steps=400, tol=1e-4, max_speed=0.1, max_rate=0.5),
     )
     assert rec.converged and rec.residual <= 1e-4 and rec.plant_converged.all()
+
+
+@needs_mujoco
+def test_a_benchmark_run_caps_mujocos_settles_and_a_drive_does_not():
+    from asap import benchmark as B
+
+    rest, rig = asap.straight_rod(12, 0.5), asap.Rig.both_ends(12)
+    settings = B.Settings(n=12, length=0.5, settle_steps=7)
+    default = asap.plants.MujocoRod(rest, rig).max_steps
+    assert default > 7
+    assert B.make_plant("mujoco", rest, rig, settings).max_steps == default  # drives
+    assert B.make_plant("mujoco", rest, rig, settings, run=True).max_steps == 7
+    assert B.make_plant("elastic", rest, rig, settings, run=True).EA == settings.EA
+    with pytest.raises(ValueError, match="run must be True or False"):
+        B.make_plant("mujoco", rest, rig, settings, run="yes")
+
+
+@needs_mujoco
+def test_a_run_counts_its_unsettled_steps():
+    from asap import benchmark as B
+
+    n = 20
+    task = B.Task(0, "mujoco", "line-ends", 0.0, [7, 13], [0, n - 1], None, [], [[[0, 0]]], [])
+    rest = task.rest(B.Settings(n=n, length=0.5))
+    task.targets = (rest[[7, 13]] + [[0.01, 0.04], [-0.01, 0.05]]).tolist()
+    short = B.Settings(n=n, length=0.5).loop.replace(steps=6)
+    counts = {}
+    for cap in (1, 5000):
+        settings = B.Settings(n=n, length=0.5, settle_steps=cap, loop=short)
+        result, rec = B.replay(task, "asap", "clean", settings)
+        assert result.unsettled == int(np.count_nonzero(~rec.plant_converged))
+        counts[cap] = result.unsettled
+    assert counts[1] >= 1  # one MuJoCo step does not settle the first move
+    assert counts[5000] == 0
+
+
+@needs_mujoco
+@pytest.mark.parametrize(
+    "grasp", ["pose", "ends", "two poses", "interior"], ids=lambda g: g.replace(" ", "-")
+)
+def test_grouped_differences_equal_one_joint_at_a_time(grasp):
+    rest, rig = {
+        "pose": (asap.arc_rod(N, L, 1.0), asap.Rig((), ((N - 2, N - 1),), (0, 1))),
+        "ends": (asap.straight_rod(N, L), asap.Rig.both_ends(N)),
+        "two poses": (asap.arc_rod(30, L, 2.0), asap.Rig((), ((0, 1), (28, 29)), ())),
+        "interior": (asap.straight_rod(25, 0.5), asap.Rig((5, 20), (), ())),
+    }[grasp]
+    rod = asap.plants.MujocoRod(rest, rig, EA=4e5)
+    start = rig.state(rest)
+    wiggle = 0.03 * np.sin(np.arange(start.size) + 1.0).reshape(start.shape)
+    rod.equilibrium(rig.positions(start + wiggle, rest))
+    H, B = rod._stiffness()
+    qpos, mocap = rod._data.qpos.copy(), rod._data.mocap_pos.copy()
+    h = rod._fd_steps()
+    ref = np.empty_like(H)
+    for j in range(rod.model.nv):
+        x = qpos.copy()
+        x[j] += h[j]
+        fp = rod._forces(x, mocap)
+        x[j] = qpos[j] - h[j]
+        ref[:, j] = (rod._forces(x, mocap) - fp) / (2.0 * h[j])
+    ref = 0.5 * (ref + ref.T)
+    # equal but for round-off: MuJoCo's forces carry ~1e-16 relative noise from every joint
+    assert np.abs(H - ref).max() <= 1e-10 * np.abs(ref).max()
+    assert len(rod._fd_groups()) < rod.model.nv / 3  # the point of grouping

@@ -46,7 +46,7 @@ RESULT_KEYS = (
 
 DETERMINISTIC_FIELDS = (
     "success", "steps", "final_error", "path_length", "max_stretch", "max_compression", "sensed_nodes",
-    "blocked",
+    "blocked", "unsettled",
 )  # fmt: skip
 """Result fields that a re-run must reproduce (timings are not among them)."""
 TIMING_FIELDS = ("step_time_us", "run_time_s")
@@ -183,7 +183,7 @@ def _check_payload(payload: object, path: str) -> None:
         for key in ("success", "blocked"):
             if not isinstance(r[key], bool):
                 raise ValueError(f"{path}: run {i} has a non-boolean {key!r}")
-        for key in ("task", "steps", "sensed_nodes"):
+        for key in ("task", "steps", "sensed_nodes", "unsettled"):
             if isinstance(r[key], bool) or not isinstance(r[key], int):
                 raise ValueError(f"{path}: run {i} has a non-integer {key!r}")
         for key in ("final_error", "path_length", "max_stretch", "max_compression", *TIMING_FIELDS):

@@ -94,6 +94,7 @@ class Result:
     sensed_nodes: int
     run_time_s: float = 0.0  # process time of the whole run, plant and controller [s]
     blocked: bool = False  # the strain limit stopped the robot
+    unsettled: int = 0  # control steps whose settle of the plant did not converge
     split: str = "test"
     params: dict = field(default_factory=dict)
 
@@ -139,7 +140,7 @@ def run_one(
     params = dict(params or {})
     rest = task.rest(settings)
     rig = task.rig
-    plant = make_plant(task.plant, rest, rig, settings)
+    plant = make_plant(task.plant, rest, rig, settings, run=True)
     kw = {"gain": settings.gain, **params}
     ctrl = make_controller(controller, rest, task.servoed, rig, plant=plant, **kw)
     loop = settings.loop.replace(
@@ -170,6 +171,7 @@ def run_one(
         sensed_nodes=int(ctrl.sensed_nodes),
         run_time_s=time.process_time() - started,
         blocked=bool(rec.blocked),
+        unsettled=int(np.count_nonzero(~rec.plant_converged)),
         split=task.split,
         params=params,
     )

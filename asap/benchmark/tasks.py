@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 from numpy.typing import NDArray
 
-from .._checks import as_count, as_positive
+from .._checks import as_count, as_flag, as_positive
 from ..geometry import arc_rod, edge_strain, imperfect_rest
 from ..loop import LoopSettings
 from ..plants import ARAPRod, ElasticRod, PlantError
@@ -95,6 +95,12 @@ class Settings:
         Gain k of the law, shared by every controller.
     EA, EI
         Stretching [N] and bending [N m^2] stiffness of the elastic rod.
+    settle_steps
+        MuJoCo steps one settle of MuJoCo's rod may take in a run (its
+        ``max_steps``): a settle that has not converged by then ends there, and
+        the rod lags its equilibrium until a later settle catches up (the run's
+        ``unsettled`` counts such control steps). Tasks are driven with
+        :class:`asap.plants.MujocoRod`'s own cap, so that targets are equilibria.
     loop
         The closed loop's settings (the sensing condition of a run is applied on top).
 
@@ -102,7 +108,8 @@ class Settings:
     ------
     ValueError
         If ``n`` is not a whole number of at least 3, a length, gain or stiffness is
-        not a positive finite number, or ``loop`` is not an :class:`asap.LoopSettings`.
+        not a positive finite number, ``settle_steps`` is not a positive whole
+        number, or ``loop`` is not an :class:`asap.LoopSettings`.
     """
 
     n: int = 40
@@ -110,12 +117,16 @@ class Settings:
     gain: float = 1.0
     EA: float = 4e5
     EI: float = 1.0
+    settle_steps: int = 300
     loop: LoopSettings = field(default_factory=_default_loop)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "n", as_count(self.n, "Settings n (nodes of a rod)", minimum=3))
         for name in ("length", "gain", "EA", "EI"):
             object.__setattr__(self, name, as_positive(getattr(self, name), f"Settings {name}"))
+        object.__setattr__(
+            self, "settle_steps", as_count(self.settle_steps, "Settings settle_steps", minimum=1)
+        )
         if not isinstance(self.loop, LoopSettings):
             raise ValueError(
                 f"Settings loop must be an asap.LoopSettings, got {type(self.loop).__name__}"
@@ -213,13 +224,22 @@ def _task_from_dict(d: object, where: str) -> Task:
     return Task(**d)
 
 
-def make_plant(kind: str, rest: NDArray[np.float64], constrained, settings: Settings = SETTINGS):
+def make_plant(
+    kind: str,
+    rest: NDArray[np.float64],
+    constrained,
+    settings: Settings = SETTINGS,
+    *,
+    run: bool = False,
+):
     """The simulated rod: ``"arap"`` (the paper's simulation model), ``"elastic"`` (the
     discrete elastic rod) or ``"mujoco"`` (MuJoCo's rod at the same stiffness).
 
     The benchmark's plants report a solve that did not settle (``converged`` False,
     recorded per step) rather than raise: a task whose drive does not settle is
-    redrawn, and a run goes on.
+    redrawn, and a run goes on. ``run=True`` gives the plant of a run: MuJoCo's rod
+    then stops a settle after ``settings.settle_steps`` steps (a task's drive keeps
+    :class:`asap.plants.MujocoRod`'s default, so that its targets are equilibria).
     """
     if kind == "arap":
         return ARAPRod(rest, constrained, strict=False)
@@ -228,7 +248,8 @@ def make_plant(kind: str, rest: NDArray[np.float64], constrained, settings: Sett
     if kind == "mujoco":
         from ..plants import MujocoRod
 
-        return MujocoRod(rest, constrained, EA=settings.EA, EI=settings.EI, strict=False)
+        cap = {"max_steps": settings.settle_steps} if as_flag(run, "run") else {}
+        return MujocoRod(rest, constrained, EA=settings.EA, EI=settings.EI, strict=False, **cap)
     raise ValueError(f"unknown plant {kind!r}: use one of {', '.join(PLANTS)}")
 
 
