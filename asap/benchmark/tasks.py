@@ -100,7 +100,7 @@ class Settings:
         ``max_steps``): a settle that has not converged by then ends there, and
         the rod lags its equilibrium until a later settle catches up (the run's
         ``unsettled`` counts such control steps). Tasks are driven with
-        :class:`asap.plants.MujocoRod`'s own cap, so that targets are equilibria.
+        ``asap.plants.MujocoRod``'s own cap, so that targets are equilibria.
     loop
         The closed loop's settings (the sensing condition of a run is applied on top).
 
@@ -239,7 +239,7 @@ def make_plant(
     recorded per step) rather than raise: a task whose drive does not settle is
     redrawn, and a run goes on. ``run=True`` gives the plant of a run: MuJoCo's rod
     then stops a settle after ``settings.settle_steps`` steps (a task's drive keeps
-    :class:`asap.plants.MujocoRod`'s default, so that its targets are equilibria).
+    ``asap.plants.MujocoRod``'s default, so that its targets are equilibria).
     """
     if kind == "arap":
         return ARAPRod(rest, constrained, strict=False)
