@@ -30,7 +30,11 @@ import sys
 import time
 from dataclasses import asdict
 
-from asap import benchmark as B
+# one BLAS thread, as the benchmark's runs had (unless set otherwise), before NumPy is imported
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+from asap import benchmark as B  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -23,7 +23,13 @@ import argparse
 import os
 import sys
 
-from asap import benchmark as B
+# One BLAS thread, as every Dask worker has (asap.benchmark.runner), set before NumPy is imported:
+# with --workers 1 the runs are made in this process, and a threaded LAPACK solve rounds
+# differently (MuJoCo's oracle and warm-start Jacobians solve 111 x 111 systems).
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_name] = "1"
+
+from asap import benchmark as B  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
