@@ -487,13 +487,9 @@ class MujocoRod(_Plant):
             generic = m.qpos0 + rng.uniform(-1.0, 1.0, nv) * 1e4 * h  # 1 % of L, 0.01 rad
             mocap = np.zeros((m.nmocap, 3))
             mocap[self._mocap, :2] = self.rest[self.constrained]
-            pattern = np.zeros((nv, nv), dtype=bool)
-            for j in range(nv):
-                x = generic.copy()
-                x[j] += h[j]
-                fp = self._forces(x, mocap)
-                x[j] = generic[j] - h[j]
-                pattern[:, j] = fp != self._forces(x, mocap)
+            every_row = np.arange(nv)
+            one_at_a_time = [(np.array([j]), [every_row]) for j in range(nv)]
+            pattern = self._differences(generic, mocap, one_at_a_time) != 0.0
             pattern |= pattern.T
             pattern[np.arange(nv), np.arange(nv)] = True
             groups: list[list[int]] = []
@@ -512,6 +508,26 @@ class MujocoRod(_Plant):
             ]
         return self._groups
 
+    def _differences(self, qpos, mocap, groups) -> NDArray[np.float64]:
+        """``-df/dqpos`` by central differences, the joints of each group moved together.
+
+        ``groups`` pairs the joints moved together with the rows each one sets
+        (see :meth:`_fd_groups`); other entries are zero.
+        """
+        nv = self._model.nv
+        h = self._fd_steps()
+        H = np.zeros((nv, nv))
+        x = qpos.copy()
+        for cols, rows in groups:
+            x[cols] = qpos[cols] + h[cols]
+            fp = self._forces(x, mocap)
+            x[cols] = qpos[cols] - h[cols]
+            fm = self._forces(x, mocap)
+            x[cols] = qpos[cols]
+            for j, r in zip(cols, rows):
+                H[r, j] = (fm[r] - fp[r]) / (2.0 * h[j])
+        return H
+
     def _stiffness(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``H = -df/dqpos`` (symmetrised) and ``B = df/d(constrained positions)`` at MuJoCo's state.
 
@@ -523,17 +539,7 @@ class MujocoRod(_Plant):
         d = self._data
         qpos, mocap = d.qpos.copy(), d.mocap_pos.copy()
         nv = self._model.nv
-        h = self._fd_steps()
-        H = np.zeros((nv, nv))
-        x = qpos.copy()
-        for cols, rows in self._fd_groups():
-            x[cols] = qpos[cols] + h[cols]
-            fp = self._forces(x, mocap)
-            x[cols] = qpos[cols] - h[cols]
-            fm = self._forces(x, mocap)
-            x[cols] = qpos[cols]
-            for j, r in zip(cols, rows):
-                H[r, j] = (fm[r] - fp[r]) / (2.0 * h[j])
+        H = self._differences(qpos, mocap, self._fd_groups())
         step = 1e-6 * self.rest_length()
         B = np.empty((nv, 2 * len(self.constrained)))
         for k, body in enumerate(self._mocap):
