@@ -23,6 +23,13 @@ The rates are local and force-free: a loop they call stable can still be
 stopped by a robot that will not stretch the rod, when the offline law's way to
 the targets pulls the grippers apart. :func:`commanded_stretch` measures that
 offline, from the model alone.
+
+With position grippers (law (11)) and more gripper coordinates than features
+the loop cannot go where the targets came from: every command is in the range
+of the constant ``J^+``, so the grippers stay on the affine **slice**
+``g0 + range(J^+)`` through their start, and the loop can only arrive where that
+slice meets the targets. :func:`slice_path` finds that place on a plant, and the
+rates and the rod's length on the way to it.
 """
 
 from __future__ import annotations
@@ -39,11 +46,13 @@ from .model import arap_gradient, asap_gradient, triad_scales
 
 __all__ = [
     "PathReport",
+    "SliceReport",
     "commanded_stretch",
     "convergence_rates",
     "gradient_angles",
     "path_report",
     "plant_jacobian",
+    "slice_path",
 ]
 
 
@@ -391,3 +400,167 @@ def commanded_stretch(controller, targets: ArrayLike, state: ArrayLike | None = 
             rod += total
         worst = max(worst, float(np.hypot(*(held[b] - held[a]))) / rod - 1.0)
     return float(worst)
+
+
+@dataclass
+class SliceReport:
+    """The loop's own slice, followed from the start towards the targets (:func:`slice_path`).
+
+    Attributes
+    ----------
+    reached : float
+        How far along the error's straight line the slice was followed, in [0, 1]
+        (1: to the targets).
+    states : numpy.ndarray
+        ``(p, n_g, 2)`` gripper states on the slice, from the start.
+    lengths : numpy.ndarray
+        ``(p,)`` the rod's length over its rest length at each of them.
+    rates : numpy.ndarray
+        ``(p, m)`` complex rates (:func:`convergence_rates`) at each of them.
+    error : float
+        The norm of the servoing error (eq. (10)) at the last state [m], as the loop's
+        success test measures it.
+    """
+
+    reached: float
+    states: NDArray[np.float64]
+    lengths: NDArray[np.float64]
+    rates: NDArray[np.complex128]
+    error: float
+
+    @property
+    def end_rate(self) -> float:
+        """The smallest real part of the rates at the last state."""
+        return float(self.rates[-1].real.min())
+
+    @property
+    def max_length(self) -> float:
+        """The longest the rod gets along the slice, over its rest length."""
+        return float(self.lengths.max())
+
+    def arrives(self, max_strain: float | None = None, tol: float = 1e-3) -> bool:
+        """Predicted arrival: the slice was followed to within ``tol`` [m] of the targets, with
+        positive rates there, and (with ``max_strain``) the rod never longer than
+        ``1 + max_strain`` times its rest length on the way."""
+        long_ok = max_strain is None or self.max_length <= 1.0 + max_strain
+        return bool(self.reached >= 1.0 and self.error <= tol and self.end_rate > 0 and long_ok)
+
+
+def slice_path(
+    plant,
+    controller,
+    targets: ArrayLike,
+    steps: int = 20,
+    max_iter: int = 20,
+    tol: float = 1e-9,
+) -> SliceReport:
+    """Follow the gripper slice ``g0 + range(J^+)`` that law (11) keeps to, towards the targets.
+
+    With a constant model Jacobian J (eq. (9)) every command ``v = -K J^+ e`` of
+    eq. (11) lies in the range of ``J^+``, so from the start ``g0`` the grippers
+    stay on ``g = g0 + J^+ w``, ``w`` in R^m. With more gripper coordinates than
+    features (``m < k``) the targets' own gripper state is in general not on it:
+    the loop can only arrive at a state of the slice that puts the servoed nodes on
+    their targets. This follows the plant along the slice while the error goes
+    down the straight line ``e(t) = (1 - t) e0``, ``t`` from 0 to 1 in ``steps``
+    steps (halved where Newton's method on ``w`` fails to converge, with the
+    plant's exact Jacobian :func:`plant_jacobian`), and reports the rod's length
+    and the rates :func:`convergence_rates` at each state. The plant is left at
+    the last state.
+
+    Parameters
+    ----------
+    plant : Plant
+        The rod (with ``equilibrium_jacobian``), at the equilibrium the loop starts from.
+    controller : ShapeController
+        A law (11) controller (position grippers) whose Jacobian is constant, with
+        no more features than gripper coordinates.
+    targets : array_like
+        The targets of the controller's features (for servoed points, ``(n_s, 2)`` [m]).
+    steps : int, optional
+        Steps of t from 0 to 1 (at least 1).
+    max_iter : int, optional
+        Newton iterations per step before the step is halved.
+    tol : float, optional
+        Newton's tolerance on the error [m].
+
+    Returns
+    -------
+    SliceReport
+
+    Raises
+    ------
+    ValueError
+        If the controller uses pose grippers (law (13): ``J`` depends on the grippers'
+        angles and there is no fixed slice), has more features than gripper
+        coordinates, or the targets do not fit its features.
+    """
+    rig = controller.rig
+    if rig.law != 11:
+        raise ValueError(
+            "slice_path needs position grippers (law (11)): with pose grippers J depends on "
+            "the grippers' angles and the loop keeps to no fixed slice"
+        )
+    servoed = list(controller.servoed)
+    x_star = as_array(targets, "targets")
+    steps = as_count(steps, "steps", minimum=1)
+    max_iter = as_count(max_iter, "max_iter", minimum=1)
+    J = controller.jacobian(None, plant.shape[servoed])
+    m, k = J.shape
+    if m > k:
+        raise ValueError(
+            f"slice_path needs no more features than gripper coordinates, got {m} > {k}: "
+            "the slice is then every gripper state"
+        )
+    P = np.linalg.pinv(J)
+    anchors = plant.shape[list(rig.anchored)].copy()
+    perm = rig.order_for(plant.constrained)
+    shape = (rig.n_grippers, rig.gripper_dof)
+
+    def settle(g: NDArray[np.float64]) -> NDArray[np.float64]:
+        placed = rig.place(g.reshape(shape), anchors, controller.grip_lengths)
+        return plant.equilibrium(placed if perm is None else placed[perm])
+
+    g = rig.state(plant.shape).ravel()
+    q = settle(g)
+    e0 = controller.error(q[servoed], x_star)
+    states = [g.reshape(shape).copy()]
+    lengths = [plant.length() / plant.rest_length()]
+    rates = [convergence_rates(plant_jacobian(plant, controller), J)]
+    t, h = 0.0, 1.0 / steps
+    while t < 1.0 and h >= 1e-3 / steps:
+        t_new = min(1.0, t + h)
+        aim = (1.0 - t_new) * e0
+        kept = plant.shape.copy()
+        w = g.copy()
+        ok = False
+        for _ in range(max_iter):
+            q = settle(w)
+            if not getattr(plant, "converged", True):
+                break
+            r = controller.error(q[servoed], x_star) - aim
+            Js = plant_jacobian(plant, controller)
+            if np.abs(r).max() <= tol:
+                ok = True
+                break
+            try:
+                w = w + P @ np.linalg.solve(Js @ P, -r)
+            except np.linalg.LinAlgError:
+                break
+        if not ok:
+            plant.shape = kept
+            h /= 2.0
+            continue
+        g, t = w, t_new
+        h = min(2.0 * h, 1.0 / steps)
+        states.append(g.reshape(shape).copy())
+        lengths.append(plant.length() / plant.rest_length())
+        rates.append(convergence_rates(Js, J))
+    error = float(np.linalg.norm(controller.error(plant.shape[servoed], x_star)))
+    return SliceReport(
+        reached=float(t),
+        states=np.array(states),
+        lengths=np.array(lengths),
+        rates=np.array(rates),
+        error=error,
+    )

@@ -7,8 +7,9 @@ Writes ``data/validity/maps.json`` (every map of :func:`asap.experiments.validit
 for each cell the worst convergence rate along the path, the paper's indicators s and alpha, the
 model Jacobian's conditioning, the strain, the stretch the offline law's goal asks for),
 ``data/validity/cases.json`` (per plant, the sampled cases, each predicted from its path and
-checked in closed loop) and ``data/validity/cases_second.json`` (a second draw of as many
-cases, with another seed). Progress goes to stderr.
+checked in closed loop), ``data/validity/cases_second.json`` and
+``data/validity/cases_third.json`` (a second and a third draw of as many cases, with other seeds).
+Progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -33,6 +34,10 @@ SEED = 53
 #: The seed of the second draw: the test of the second criterion (the rates and the stretch the
 #: offline law's goal asks for), which was written after the draw of ``SEED`` had been seen.
 SECOND_SEED = 97
+#: The seed of the third draw: the test of the slice criterion (the rates on the gripper slice the
+#: loop keeps to, :func:`asap.validity.slice_path`), which was written after the draws of ``SEED``
+#: and ``SECOND_SEED`` had been seen.
+THIRD_SEED = 131
 
 
 def main(argv=None) -> int:
@@ -52,6 +57,12 @@ def main(argv=None) -> int:
         default=SECOND_SEED,
         help=f"seed of the second draw (default {SECOND_SEED}; negative: no second draw)",
     )
+    ap.add_argument(
+        "--third-seed",
+        type=int,
+        default=THIRD_SEED,
+        help=f"seed of the third draw (default {THIRD_SEED}; negative: no third draw)",
+    )
     ap.add_argument("--out", default=os.path.join(ROOT, "data", "validity"))
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
@@ -59,6 +70,7 @@ def main(argv=None) -> int:
     specs = V.map_specs(args.points)
     cases = V.sample_cases(args.cases, seed=args.seed)
     second = V.sample_cases(args.cases, seed=args.second_seed) if args.second_seed >= 0 else []
+    third = V.sample_cases(args.cases, seed=args.third_seed) if args.third_seed >= 0 else []
     with Runner(args.workers, args.scheduler) as runner:
         jobs = [job for spec in specs for job in V.map_jobs(spec)]
         cells = iter(runner.map(V.map_job, jobs, label="map cells"))
@@ -70,6 +82,7 @@ def main(argv=None) -> int:
         again = runner.map(
             V.case_job, [(p, c) for p in V.PLANTS for c in second], label="second draw"
         )
+        last = runner.map(V.case_job, [(p, c) for p in V.PLANTS for c in third], label="third draw")
     meta = {
         "seed": args.seed, "cases_per_plant": args.cases, "points": args.points, "loop": V.LOOP.to_dict(),
         "machine": {"python": platform.python_version(), "numpy": np.__version__, "cpus": os.cpu_count()},
@@ -82,6 +95,9 @@ def main(argv=None) -> int:
     if second:
         with open(os.path.join(args.out, "cases_second.json"), "w") as fh:
             json.dump({"meta": {**meta, "seed": args.second_seed}, "cases": again}, fh)
+    if third:
+        with open(os.path.join(args.out, "cases_third.json"), "w") as fh:
+            json.dump({"meta": {**meta, "seed": args.third_seed}, "cases": last}, fh)
     print(
         f"wrote {args.out}: {len(maps)} maps, {len(checked)} cases in {meta['wall_time_s'] / 60:.1f} min"
     )

@@ -20,10 +20,12 @@ micrometre off its nominal shape (:func:`asap.imperfect_rest`). The plants: the
 ARAP rod, the elastic rod (``EA = 4e5 N, EI = 1 N m^2``) and the same elastic
 rod under its own weight (``WEIGHT`` N/m along -y).
 
-A case is predicted from its path in two ways (:func:`predicts_arrival`): by the
-sign of the rates at the target alone, and by the rates together with the
-stretch the offline law's own goal asks of the rod
-(:func:`asap.validity.commanded_stretch`) against the loop's strain limit.
+A case is predicted from its path in three ways: by the sign of the rates at the
+target alone, and by the rates together with the stretch the offline law's own
+goal asks of the rod (:func:`asap.validity.commanded_stretch`) against the loop's
+strain limit (both :func:`predicts_arrival`); and, where position grippers have
+more coordinates than there are features, from the gripper slice the loop keeps
+to (:func:`asap.validity.slice_path`, :func:`predicts_on_slice`).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from ..validity import (
     gradient_angles,
     path_report,
     plant_jacobian,
+    slice_path,
 )
 
 __all__ = [
@@ -61,6 +64,7 @@ __all__ = [
     "make_plant",
     "map_cell",
     "predicts_arrival",
+    "predicts_on_slice",
     "rest_shape",
     "run_case",
     "sample_cases",
@@ -258,6 +262,25 @@ def predicts_arrival(row: dict, with_stretch: bool = True, max_strain: float | N
     return bool(stable and (not with_stretch or row["stretch"] <= limit))
 
 
+def predicts_on_slice(row: dict) -> bool:
+    """Whether a checked case is predicted to reach its targets, the loop's slice taken into account.
+
+    Where the case has a slice (position grippers with more coordinates than
+    features: ``slice_arrives`` is not None, :func:`run_case`), the prediction is
+    the slice's: the plant followed along ``g0 + range(J^+)`` reaches the targets
+    with positive rates and without stretching the rod beyond the loop's strain
+    limit (:meth:`asap.validity.SliceReport.arrives`). Elsewhere the loop can reach
+    the targets' own gripper state and the prediction is ``goal_rate > 0``.
+
+    Raises
+    ------
+    KeyError
+        If the row lacks ``goal_rate`` (or, for a case with a slice, ``slice_arrives``).
+    """
+    on_slice = row.get("slice_arrives")
+    return bool(row["goal_rate"] > 0 if on_slice is None else on_slice)
+
+
 @dataclass(frozen=True)
 class Case:
     """One checked target: a set-up, servoed nodes and a map point."""
@@ -312,8 +335,9 @@ def run_case(plant_kind: str, case: Case, loop: LoopSettings = LOOP, every: int 
     setup = SETUPS[case.setup]
     rest = rest_shape(setup)
     rig = setup.rig
-    plant = make_plant(plant_kind, rest, rig)
     ctrl = ShapeController(rest, list(case.servoed), rig)
+    out.update(_slice(plant_kind, rest, ctrl, np.asarray(cell["targets"]), loop))
+    plant = make_plant(plant_kind, rest, rig)
     try:
         rec = simulate(ctrl, plant, np.asarray(cell["targets"]), loop)
     except PlantError as exc:
@@ -344,6 +368,29 @@ def run_case(plant_kind: str, case: Case, loop: LoopSettings = LOOP, every: int 
         own_worst=float(min(own)) if own else float("nan"),
     )
     return out
+
+
+def _slice(plant_kind: str, rest, ctrl: ShapeController, targets, loop: LoopSettings) -> dict:
+    """The slice fields of :func:`run_case` (None where the case has no slice)."""
+    rig = ctrl.rig
+    keys = ("slice_reached", "slice_length", "slice_rate", "slice_error", "slice_arrives")
+    if rig.law != 11 or 2 * len(ctrl.servoed) >= rig.n_grippers * rig.gripper_dof:
+        return dict.fromkeys(keys)
+    plant = make_plant(plant_kind, rest, rig)
+    perm = rig.order_for(plant.constrained)
+    placed = rig.place(rig.state(rest), rest[list(rig.anchored)], ctrl.grip_lengths)
+    plant.equilibrium(placed if perm is None else placed[perm])
+    try:
+        rep = slice_path(plant, ctrl, targets)
+    except PlantError:
+        return {**dict.fromkeys(keys), "slice_arrives": False}
+    return dict(
+        slice_reached=rep.reached,
+        slice_length=rep.max_length,
+        slice_rate=rep.end_rate,
+        slice_error=rep.error,
+        slice_arrives=rep.arrives(loop.max_strain, loop.tol),
+    )
 
 
 #: The servoed nodes of each set-up's map of targets.
