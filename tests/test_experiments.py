@@ -85,7 +85,31 @@ def test_a_checked_case_runs_the_loop_to_the_map_targets():
     assert out["valid"] and out["run_ok"]
     # a stable path on the paper's grasp: the loop arrives within the tolerance
     assert out["worst"] > 0 and out["converged"] and out["final_error"] < V.LOOP.tol
-    assert np.isfinite(out["own_worst"])
+    assert np.isfinite(out["own_worst"]) and out["own_end"] > 0
+    assert out["initial_error"] > out["final_error"]
+    # two servoed nodes, two end grippers: as many features as coordinates, no slice
+    assert out["slice_arrives"] is None and out["slice_length"] is None
+    assert V.predicts_on_slice(out)
+
+
+def test_a_single_servoed_node_is_predicted_from_its_slice():
+    # the loop keeps to g0 + range(J^+), which meets the target only with the rod stretched
+    # beyond the strain limit: predicted to stop, and the force-limited loop does stop,
+    # although the rates at the targets' own grippers are positive
+    case = V.Case(0, "ends", (5,), -0.45, 0.15)
+    out = V.run_case("arap", case, loop=V.LOOP.replace(steps=300), every=100)
+    assert out["goal_rate"] > 0 and out["slice_reached"] == 1.0
+    assert out["slice_length"] > 1.0 + V.LOOP.max_strain and out["slice_arrives"] is False
+    assert not V.predicts_on_slice(out) and out["blocked"] and not out["converged"]
+
+
+def test_predicts_on_slice_uses_the_slice_where_there_is_one():
+    assert V.predicts_on_slice({"goal_rate": 0.4, "slice_arrives": None})
+    assert not V.predicts_on_slice({"goal_rate": -0.4})
+    assert not V.predicts_on_slice({"goal_rate": 0.4, "slice_arrives": False})
+    assert V.predicts_on_slice({"goal_rate": -0.4, "slice_arrives": True})
+    with pytest.raises(KeyError):
+        V.predicts_on_slice({"slice_arrives": None})
 
 
 def test_map_specs_and_jobs_cover_every_plant_and_setup():
@@ -142,3 +166,44 @@ def test_evaluate_runs_the_four_grasps(grasp_tasks):
         run = out[g + "_run"]
         assert isinstance(run["success"], bool) and run["steps"] <= 50
     assert out["chosen"] is None or not set(out["chosen"]) & set(t.servoed)
+
+
+def test_miss_reason_sorts_each_kind_of_disagreement():
+    loop = V.LOOP  # 2000 steps of 0.1 s, 1 mm, 2 % strain
+    base = dict(
+        goal_rate=0.5, converged=True, blocked=False, slice_arrives=None, steps=50, own_end=0.4
+    )
+    assert V.miss_reason(base) is None  # predicted and reached
+    failed = {**base, "converged": False, "initial_error": 0.1}
+    assert V.miss_reason({**failed, "blocked": True}) == "stopped by the force limit"
+    # 0.1 m * exp(-0.01 * 200) = 13.5 mm left after the budget: too slow; at 0.5 1/s nothing
+    assert V.miss_reason({**failed, "goal_rate": 0.01}) == "too slow for the budget"
+    assert V.miss_reason(failed) == "failed otherwise"
+    assert V.miss_reason({**failed, "goal_rate": 0.03}, loop=loop.replace(steps=20000)) == (
+        "failed otherwise"
+    )
+    sliced = dict(base, goal_rate=0.5, slice_arrives=False, slice_reached=1.0, slice_length=1.0)
+    assert (
+        V.miss_reason({**sliced, "slice_reached": 0.9}) == "the slice was not followed to the end"
+    )
+    assert V.miss_reason({**sliced, "slice_length": 1.05}) == (
+        "reached, although the slice stretched the rod"
+    )
+    assert V.miss_reason(sliced) == "reached, although the slice ends unstable"
+    unstable = {**base, "goal_rate": -0.3}
+    assert V.miss_reason({**unstable, "own_end": 0.2}) == "arrived elsewhere, stable there"
+    assert V.miss_reason({**unstable, "own_end": -0.005}) == (
+        "rate where it arrived within 0.01 of zero"
+    )
+    # -0.05 1/s over 5 s grows by exp(0.25); over 500 s by exp(25)
+    assert V.miss_reason({**unstable, "own_end": -0.05}) == (
+        "too weakly unstable to grow during the run"
+    )
+    assert V.miss_reason({**unstable, "own_end": -0.05, "steps": 5000}) == (
+        "not explained by the rates"
+    )
+    # the prediction can be another criterion's
+    assert V.miss_reason(base, predicted=False) is not None
+    assert V.miss_reason(unstable, predicted=True) is None
+    with pytest.raises(KeyError):
+        V.miss_reason({k: v for k, v in unstable.items() if k != "own_end"})

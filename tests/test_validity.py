@@ -7,11 +7,13 @@ import pytest
 
 import asap
 from asap.validity import (
+    SliceReport,
     commanded_stretch,
     convergence_rates,
     gradient_angles,
     path_report,
     plant_jacobian,
+    slice_path,
 )
 
 RNG = np.random.default_rng(11)
@@ -237,3 +239,100 @@ def test_commanded_stretch_names_bad_targets():
         commanded_stretch(ctrl, np.zeros((3, 2)))
     with pytest.raises(ValueError, match="targets"):
         commanded_stretch(ctrl, np.full((2, 2), np.nan))
+
+
+def _settled(plant, rig, rest, state):
+    placed = rig.place(np.asarray(state), rest[list(rig.anchored)], np.zeros(0))
+    perm = rig.order_for(plant.constrained)
+    return plant.equilibrium(placed if perm is None else placed[perm])
+
+
+def test_on_the_asap_plant_the_slice_ends_at_the_model_goal():
+    # the ASAP rod responds linearly with the model's own Jacobian: the slice is followed
+    # to g0 - J^+ e0 in one straight line, every rate 1, the rod's length as the model's
+    n = 16
+    rest = asap.arc_rod(n, 1.0, -1.0)
+    rig = asap.Rig.both_ends(n)
+    plant = asap.ASAPRod(rest, rig)
+    ctrl = asap.ShapeController(rest, [6], rig)
+    targets = rest[[6]] + np.array([[0.05, -0.08]])
+    rep = slice_path(plant, ctrl, targets, steps=4)
+    J = ctrl.jacobian()
+    expected = rig.state(rest).ravel() - np.linalg.pinv(J) @ (rest[6] - targets[0])
+    assert rep.reached == 1.0 and rep.error < 1e-9 and rep.states.shape == (5, 2, 2)
+    np.testing.assert_allclose(rep.states[-1].ravel(), expected, atol=1e-10)
+    np.testing.assert_allclose(rep.rates, 1.0, atol=1e-9)
+    np.testing.assert_allclose(plant.shape[6], targets[0], atol=1e-9)  # left at the end
+
+
+def test_the_slice_of_an_arap_rod_is_not_where_the_targets_came_from():
+    # one servoed node, two end grippers (2 features, 4 coordinates): the grippers that
+    # made the targets are off the slice g0 + range(J^+); the slice meets the targets
+    # elsewhere, and every state of it is on the slice
+    n = 20
+    rest = asap.straight_rod(n, 1.0)
+    rig = asap.Rig.both_ends(n)
+    ctrl = asap.ShapeController(rest, [7], rig)
+    made = rig.state(rest) + np.array([[0.0, 0.0], [-0.15, 0.12]])
+    maker = asap.ARAPRod(rest, rig)
+    targets = _settled(maker, rig, rest, made)[[7]]
+    plant = asap.ARAPRod(rest, rig)
+    rep = slice_path(plant, ctrl, targets)
+    assert rep.reached == 1.0 and rep.error < 1e-8 and rep.end_rate > 0
+    J = ctrl.jacobian()
+    off_slice = np.eye(4) - np.linalg.pinv(J) @ J  # the projector onto null(J)
+    g0 = rig.state(rest).ravel()
+    for g in rep.states:
+        assert np.abs(off_slice @ (g.ravel() - g0)).max() < 1e-10
+    assert np.abs(off_slice @ (made.ravel() - g0)).max() > 0.05
+    # the plant is left at the slice's end, and its length there is the last recorded
+    np.testing.assert_allclose(plant.shape[7], targets[0], atol=1e-8)
+    fresh = asap.ARAPRod(rest, rig)
+    q = _settled(fresh, rig, rest, rep.states[-1])
+    assert rep.lengths[-1] == pytest.approx(asap.rod_length(q) / asap.rod_length(rest), abs=1e-9)
+
+
+def test_a_slice_that_stretches_the_rod_is_predicted_to_stop():
+    # one node near a gripper moved far along the rod: the slice reaches the target only by
+    # stretching the rod by several per cent (ASAP scales for free); a force-limited loop stops
+    n = 40
+    rest = asap.straight_rod(n, 1.0)
+    rig = asap.Rig.both_ends(n)
+    ctrl = asap.ShapeController(rest, [5], rig)
+    made = rig.state(rest) + np.array([[0.0, 0.0], [-0.45, 0.15]])
+    targets = _settled(asap.ARAPRod(rest, rig), rig, rest, made)[[5]]
+    rep = slice_path(asap.ARAPRod(rest, rig), ctrl, targets)
+    assert rep.reached == 1.0 and rep.end_rate > 0 and rep.max_length > 1.03
+    assert rep.arrives() and not rep.arrives(max_strain=0.02)
+    assert rep.arrives(max_strain=rep.max_length - 1.0 + 1e-9)
+
+
+def test_slice_report_arrives_needs_every_condition():
+    base = dict(
+        reached=1.0,
+        states=np.zeros((2, 2, 2)),
+        lengths=np.array([1.0, 1.01]),
+        rates=np.array([[0.5 + 0j], [0.3 + 0j]]),
+        error=1e-6,
+    )
+    assert SliceReport(**base).arrives(0.02)
+    assert not SliceReport(**{**base, "reached": 0.5}).arrives(0.02)
+    assert not SliceReport(**{**base, "error": 2e-3}).arrives(0.02)
+    assert not SliceReport(**{**base, "rates": np.array([[0.5 + 0j], [-0.1 + 0j]])}).arrives()
+    assert not SliceReport(**base).arrives(0.005)
+    assert SliceReport(**base).end_rate == pytest.approx(0.3)
+    assert SliceReport(**base).max_length == pytest.approx(1.01)
+
+
+def test_slice_path_refuses_what_has_no_slice():
+    n = 12
+    rest = asap.straight_rod(n, 1.0)
+    ends = asap.Rig.both_ends(n)
+    with pytest.raises(ValueError, match="law \\(11\\)"):
+        rig = asap.Rig.clamped(n)
+        slice_path(asap.ARAPRod(rest, rig), asap.ShapeController(rest, [5], rig), rest[[5]])
+    with pytest.raises(ValueError, match="6 > 4"):
+        ctrl = asap.ShapeController(rest, [3, 5, 8], ends)
+        slice_path(asap.ARAPRod(rest, ends), ctrl, rest[[3, 5, 8]])
+    with pytest.raises(ValueError, match="steps"):
+        slice_path(asap.ARAPRod(rest, ends), asap.ShapeController(rest, [5], ends), rest[[5]], 0)

@@ -293,8 +293,9 @@ def miss_reason(row: dict, predicted: bool | None = None, loop: LoopSettings = L
     case predicted not to arrive that did, with a slice: ``"the slice was not
     followed to the end"``, ``"reached, although the slice stretched the rod"`` or
     ``"reached, although the slice ends unstable"``; without one, judged by the
-    rates at the loop's own last state, ``own_end``: ``"arrived at other grippers,
-    stable there"`` (positive), ``"rate where it arrived within 0.01 of zero"``,
+    rates at the loop's own last state, ``own_end``: ``"arrived elsewhere, stable
+    there"`` (positive: the loop ended in another state than the one that made the
+    targets, since the rates differ), ``"rate where it arrived within 0.01 of zero"``,
     ``"too weakly unstable to grow during the run"`` (``|own_end|`` times the run's
     duration below 1: the unstable direction grows by less than a factor e), or
     ``"not explained by the rates"``.
@@ -320,7 +321,7 @@ def miss_reason(row: dict, predicted: bool | None = None, loop: LoopSettings = L
         return "reached, although the slice ends unstable"
     end = row["own_end"]
     if end > 0:
-        return "arrived at other grippers, stable there"
+        return "arrived elsewhere, stable there"
     if abs(end) < 0.01:
         return "rate where it arrived within 0.01 of zero"
     if abs(end) * row["steps"] * loop.dt < 1.0:
