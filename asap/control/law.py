@@ -191,8 +191,9 @@ class ShapeController:
     Examples
     --------
     >>> import numpy as np, asap
-    >>> rest = asap.straight_rod(20, 1.0)
-    >>> ctrl = asap.ShapeController(rest, servoed=[10], gripped=[0, 19])
+    >>> rest = asap.straight_rod(21, 1.0)
+    >>> ctrl = asap.ShapeController(rest, servoed=[10], gripped=[0, 20])
+    >>> # the middle node 1 cm too high: both ends move down at 1 cm/s
     >>> ctrl.velocity(rest[[10]] + [0.0, 0.01], rest[[10]]).round(4)
     array([[ 0.  , -0.01],
            [ 0.  , -0.01]])
