@@ -319,7 +319,12 @@ def run_suite(
     The runs go through ``asap.benchmark.runner.Runner``: ``workers=1`` runs
     them in this process, more workers on a local Dask cluster, and ``scheduler`` on
     an existing one; every run is seeded by its task and condition, so the results
-    do not depend on where it ran.
+    do not depend on where it ran, given the same floating-point kernels. The
+    workers of a local cluster use one BLAS thread; with ``workers=1`` the runs
+    use this process's BLAS threads, and a threaded 111 x 111 solve (MuJoCo's
+    oracle) rounds differently. To reproduce the stored results in this process,
+    set ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` to 1
+    before NumPy is imported, as ``benchmarks/run_benchmark.py`` does.
 
     Parameters
     ----------
