@@ -139,17 +139,14 @@ def _arap_reach(
     rest = plant.rest
     anchors = rest[list(rig.anchored)]
     lengths = ctrl.grip_lengths
-    perm = rig.order_for(plant.constrained)
     state = np.array(start_state, dtype=float)
     best = (np.inf, state)
     rest_state = rig.state(rest)
     # approach the start along the straight path (a warm start for the solver)
     for t in (0.5, 1.0):
-        placed = rig.place((1 - t) * rest_state + t * state, anchors, lengths)
-        plant.equilibrium(placed if perm is None else placed[perm])
+        rig.settle(plant, (1 - t) * rest_state + t * state, anchors, lengths)
     for _ in range(iterations):
-        placed = rig.place(state, anchors, lengths)
-        q = plant.equilibrium(placed if perm is None else placed[perm])
+        q = rig.settle(plant, state, anchors, lengths)
         r = (q[servoed] - targets).ravel()
         err = float(np.abs(r).max())
         if err < best[0]:

@@ -313,3 +313,35 @@ class Rig:
         else:
             held = state
         return np.vstack([held, anchors]) if len(anchors) else np.array(held, dtype=float)
+
+    def settle(
+        self,
+        plant,
+        state: NDArray[np.float64],
+        anchors: NDArray[np.float64],
+        lengths: Sequence[float],
+    ) -> NDArray[np.float64]:
+        """The plant's equilibrium with its held nodes where the grippers' ``state`` puts them.
+
+        :meth:`place` (eq. (12) for pose grippers), reordered into the plant's
+        ``constrained`` order (:meth:`order_for`), then ``plant.equilibrium``.
+
+        Parameters
+        ----------
+        plant : Plant
+            A plant constraining this rig's nodes.
+        state : numpy.ndarray
+            ``(n_g, 2)`` gripped-node positions or ``(n_e, 3)`` gripper poses.
+        anchors : numpy.ndarray
+            ``(n_a, 2)`` positions of the anchored nodes.
+        lengths : sequence of float
+            Rest distance between each pose gripper's two nodes (empty for law (11)).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, 2)`` the plant's new shape.
+        """
+        placed = self.place(state, anchors, lengths)
+        perm = self.order_for(plant.constrained)
+        return plant.equilibrium(placed if perm is None else placed[perm])

@@ -303,13 +303,11 @@ def path_report(
         b[:, 2] = a[:, 2] + wrap_angle(b[:, 2] - a[:, 2])
     anchors = plant.shape[list(rig.anchored)].copy()
     lengths = controller.grip_lengths
-    perm = rig.order_for(plant.constrained)
     ts = np.linspace(0.0, 1.0, points)
     states, shapes, rates, smin, smax, cond, conv = [], [], [], [], [], [], []
     for t in ts:
         st = (1.0 - t) * a + t * b
-        placed = rig.place(st, anchors, lengths)
-        q = plant.equilibrium(placed if perm is None else placed[perm])
+        q = rig.settle(plant, st, anchors, lengths)
         Jp = plant_jacobian(plant, controller, st)
         Jm = controller.jacobian(st if rig.law == 13 else None, q[list(controller.servoed)])
         rates.append(convergence_rates(Jp, Jm, gain))
@@ -514,12 +512,10 @@ def slice_path(
         )
     P = np.linalg.pinv(J)
     anchors = plant.shape[list(rig.anchored)].copy()
-    perm = rig.order_for(plant.constrained)
     shape = (rig.n_grippers, rig.gripper_dof)
 
     def settle(g: NDArray[np.float64]) -> NDArray[np.float64]:
-        placed = rig.place(g.reshape(shape), anchors, controller.grip_lengths)
-        return plant.equilibrium(placed if perm is None else placed[perm])
+        return rig.settle(plant, g.reshape(shape), anchors, controller.grip_lengths)
 
     g = rig.state(plant.shape).ravel()
     q = settle(g)

@@ -122,3 +122,17 @@ def test_a_closed_rig_makes_every_plant_a_ring():
         assert np.abs(e - 1).max() < 0.02, type(
             plant
         ).__name__  # no edge of the closed ring torn open
+
+
+def test_settle_places_the_held_nodes_in_the_plants_order():
+    # a clamped rod whose plant lists its constrained nodes in another order than the rig
+    n = 12
+    rest = asap.straight_rod(n, 1.0)
+    rig = asap.Rig.clamped(n)
+    plant = asap.ARAPRod(rest, list(reversed(rig.constrained)))
+    state = rig.state(rest) + np.array([[-0.1, 0.2, 0.6]])
+    q = rig.settle(plant, state, rest[list(rig.anchored)], rig.grip_lengths(rest))
+    np.testing.assert_allclose(q[list(rig.anchored)], rest[list(rig.anchored)], atol=1e-12)
+    np.testing.assert_allclose(rig.state(q), state, atol=1e-12)
+    with pytest.raises(ValueError, match="same nodes"):
+        rig.settle(asap.ARAPRod(rest, [0, n - 1]), state, rest[[0, 1]], [0.1])
