@@ -207,3 +207,17 @@ def test_miss_reason_sorts_each_kind_of_disagreement():
     assert V.miss_reason(unstable, predicted=True) is None
     with pytest.raises(KeyError):
         V.miss_reason({k: v for k, v in unstable.items() if k != "own_end"})
+
+
+def test_slice_of_a_case_only_where_it_has_one():
+    rest = V.rest_shape("ends")
+    one = asap.ShapeController(rest, [5], V.SETUPS["ends"].rig)
+    targets = rest[[5]] + np.array([[0.0, 0.05]])
+    rep, plant = V.slice_of("arap", rest, one, targets)
+    assert rep.reached == 1.0 and rep.error < 1e-6
+    np.testing.assert_allclose(plant.shape[5], targets[0], atol=1e-6)  # left at its end
+    two = asap.ShapeController(rest, [13, 26], V.SETUPS["ends"].rig)
+    assert V.slice_of("arap", rest, two, rest[[13, 26]]) is None  # as many features as inputs
+    clamp = V.SETUPS["clamp"].rig
+    pose = asap.ShapeController(V.rest_shape("clamp"), [20], clamp)
+    assert V.slice_of("arap", V.rest_shape("clamp"), pose, rest[[20]]) is None  # law (13)

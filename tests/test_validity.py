@@ -242,9 +242,18 @@ def test_commanded_stretch_names_bad_targets():
 
 
 def _settled(plant, rig, rest, state):
-    placed = rig.place(np.asarray(state), rest[list(rig.anchored)], np.zeros(0))
-    perm = rig.order_for(plant.constrained)
-    return plant.equilibrium(placed if perm is None else placed[perm])
+    return rig.settle(plant, np.asarray(state), rest[list(rig.anchored)], np.zeros(0))
+
+
+def _one_node_task(n, node, move):
+    # a straight ARAP rod held at its ends, one servoed node; the targets are where the node
+    # goes when the right gripper moves by `move`
+    rest = asap.straight_rod(n, 1.0)
+    rig = asap.Rig.both_ends(n)
+    ctrl = asap.ShapeController(rest, [node], rig)
+    made = rig.state(rest) + np.array([[0.0, 0.0], move])
+    targets = _settled(asap.ARAPRod(rest, rig), rig, rest, made)[[node]]
+    return rest, rig, ctrl, made, targets
 
 
 def test_on_the_asap_plant_the_slice_ends_at_the_model_goal():
@@ -269,13 +278,7 @@ def test_the_slice_of_an_arap_rod_is_not_where_the_targets_came_from():
     # one servoed node, two end grippers (2 features, 4 coordinates): the grippers that
     # made the targets are off the slice g0 + range(J^+); the slice meets the targets
     # elsewhere, and every state of it is on the slice
-    n = 20
-    rest = asap.straight_rod(n, 1.0)
-    rig = asap.Rig.both_ends(n)
-    ctrl = asap.ShapeController(rest, [7], rig)
-    made = rig.state(rest) + np.array([[0.0, 0.0], [-0.15, 0.12]])
-    maker = asap.ARAPRod(rest, rig)
-    targets = _settled(maker, rig, rest, made)[[7]]
+    rest, rig, ctrl, made, targets = _one_node_task(20, 7, (-0.15, 0.12))
     plant = asap.ARAPRod(rest, rig)
     rep = slice_path(plant, ctrl, targets)
     assert rep.reached == 1.0 and rep.error < 1e-8 and rep.end_rate > 0
@@ -295,12 +298,7 @@ def test_the_slice_of_an_arap_rod_is_not_where_the_targets_came_from():
 def test_a_slice_that_stretches_the_rod_is_predicted_to_stop():
     # one node near a gripper moved far along the rod: the slice reaches the target only by
     # stretching the rod by several per cent (ASAP scales for free); a force-limited loop stops
-    n = 40
-    rest = asap.straight_rod(n, 1.0)
-    rig = asap.Rig.both_ends(n)
-    ctrl = asap.ShapeController(rest, [5], rig)
-    made = rig.state(rest) + np.array([[0.0, 0.0], [-0.45, 0.15]])
-    targets = _settled(asap.ARAPRod(rest, rig), rig, rest, made)[[5]]
+    rest, rig, ctrl, _, targets = _one_node_task(40, 5, (-0.45, 0.15))
     rep = slice_path(asap.ARAPRod(rest, rig), ctrl, targets)
     assert rep.reached == 1.0 and rep.end_rate > 0 and rep.max_length > 1.03
     assert rep.arrives() and not rep.arrives(max_strain=0.02)

@@ -42,6 +42,7 @@ from ..loop import LoopSettings, simulate
 from ..plants import ARAPRod, ElasticRod, PlantError
 from ..rig import Rig
 from ..validity import (
+    SliceReport,
     commanded_stretch,
     convergence_rates,
     gradient_angles,
@@ -69,6 +70,7 @@ __all__ = [
     "rest_shape",
     "run_case",
     "sample_cases",
+    "slice_of",
 ]
 
 N = 40
@@ -397,10 +399,8 @@ def run_case(plant_kind: str, case: Case, loop: LoopSettings = LOOP, every: int 
     def own_rate(k: int) -> float | None:
         probe.shape = rec.shapes[k]
         try:
-            placed = rig.place(rec.grippers[k], anchors, ctrl.grip_lengths)
-            perm = rig.order_for(probe.constrained)
-            probe.equilibrium(placed if perm is None else placed[perm])
             st = rec.grippers[k]
+            rig.settle(probe, st, anchors, ctrl.grip_lengths)
             Jm = ctrl.jacobian(st if rig.law == 13 else None)
             return float(convergence_rates(plant_jacobian(probe, ctrl, st), Jm).real.min())
         except PlantError:
@@ -423,20 +423,38 @@ def run_case(plant_kind: str, case: Case, loop: LoopSettings = LOOP, every: int 
     return out
 
 
+def slice_of(
+    plant_kind: str, rest, ctrl: ShapeController, targets
+) -> tuple[SliceReport, ARAPRod | ElasticRod] | None:
+    """The loop's slice for a case, from the plant's rest equilibrium: ``(report, plant)``.
+
+    :func:`asap.validity.slice_path` on a fresh plant (:func:`make_plant`) settled at
+    the rig's rest state; the plant is left at the slice's end. None where the case
+    has no slice: pose grippers, or as many features as gripper coordinates or more.
+
+    Raises
+    ------
+    PlantError
+        If a solve fails outright.
+    """
+    rig = ctrl.rig
+    if rig.law != 11 or 2 * len(ctrl.servoed) >= rig.n_grippers * rig.gripper_dof:
+        return None
+    plant = make_plant(plant_kind, rest, rig)
+    rig.settle(plant, rig.state(rest), rest[list(rig.anchored)], ctrl.grip_lengths)
+    return slice_path(plant, ctrl, targets), plant
+
+
 def _slice(plant_kind: str, rest, ctrl: ShapeController, targets, loop: LoopSettings) -> dict:
     """The slice fields of :func:`run_case` (None where the case has no slice)."""
-    rig = ctrl.rig
     keys = ("slice_reached", "slice_length", "slice_rate", "slice_error", "slice_arrives")
-    if rig.law != 11 or 2 * len(ctrl.servoed) >= rig.n_grippers * rig.gripper_dof:
-        return dict.fromkeys(keys)
-    plant = make_plant(plant_kind, rest, rig)
-    perm = rig.order_for(plant.constrained)
-    placed = rig.place(rig.state(rest), rest[list(rig.anchored)], ctrl.grip_lengths)
-    plant.equilibrium(placed if perm is None else placed[perm])
     try:
-        rep = slice_path(plant, ctrl, targets)
+        found = slice_of(plant_kind, rest, ctrl, targets)
     except PlantError:
         return {**dict.fromkeys(keys), "slice_arrives": False}
+    if found is None:
+        return dict.fromkeys(keys)
+    rep = found[0]
     return dict(
         slice_reached=rep.reached,
         slice_length=rep.max_length,
