@@ -79,7 +79,7 @@ sphinx:
     bibstyle_authoryear: book/_ext
     asap_api: book/_ext
   config:
-    # book/_static/asap.css: the size of code in the column, and the tables of asap.report
+    # book/_static/asap.css: the size of code in the column, and the tables of asapbook.report
     html_static_path: [book/_static]
     html_css_files: [asap.css]
     # bibliography labels in the author-year form of the citations (book/_ext/bibstyle_authoryear.py)

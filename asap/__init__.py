@@ -140,4 +140,4 @@ __all__ = [
     "wrap_angle",
 ]
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"

@@ -10,7 +10,7 @@ two ways, each following a control-loop-like sequence of 300 gripper motions
 * a clamp at nodes 0, 1 and a pose gripper at the other end (law (13)),
   moving and turning.
 
-The sequences are asap.experiments.mujoco_validation.position_sequence and
+The sequences are asapbook.experiments.mujoco_validation.position_sequence and
 pose_sequence. Both plants settle the same sequence of constrained positions.
 Prints the median and mean milliseconds per settle, MuJoCo's steps per settle, the ratio
 MuJoCo / ElasticRod, the largest distance between the two plants' shapes and
@@ -19,7 +19,7 @@ The goal is a few milliseconds per warm-started settle at n = 40.
 
 Then the warm start itself, on the benchmark's own runs: a seeded sample of
 the stored MuJoCo test tasks (data/benchmark/tasks_mujoco.json), each run with
-every controller under every sensing condition (asap.benchmark.run_one), once
+every controller under every sensing condition (asapbook.benchmark.run_one), once
 with MuJoCo's rod warm-started from ASAP's response only (refresh_after=None)
 and once as the benchmark runs it (MuJoCo's own equilibrium Jacobian after a
 slow settle). Prints the process time and the MuJoCo steps of both, their
@@ -39,9 +39,9 @@ import time
 import numpy as np
 
 import asap
-from asap import benchmark as B
-from asap.experiments.mujoco_validation import pose_sequence, position_sequence
 from asap.plants import MujocoRod
+from asapbook import benchmark as B
+from asapbook.experiments.mujoco_validation import pose_sequence, position_sequence
 
 N, L, STEPS, DT = 40, 0.8, 300, 0.05
 DATA = os.path.join(

@@ -1,12 +1,13 @@
 """The API reference chapter: the package's docstrings as the book documents them.
 
-Four adjustments to autodoc, napoleon and autosummary for this package:
+Four adjustments to autodoc, napoleon and autosummary for the two packages (the
+library ``asap`` and the book's own code ``asapbook``):
 
 * **short references**: the docstrings refer to objects by the name they
   have where the docstring is written (``:class:`ASAPRod``` in
   ``asap.plants``, ``:func:`asap.plants.fd_equilibrium_jacobian```), while
   the chapter documents each object once, under its public name (the
-  top-level ``asap.ASAPRod``, or ``asap.benchmark.replay`` for a name that is
+  top-level ``asap.ASAPRod``, or ``asapbook.benchmark.replay`` for a name that is
   only in a subpackage). Sphinx looks a short name up in the current module
   only. On a ``missing-reference`` event of the Python domain, documented
   objects whose full name ends with the target's last dotted parts are
@@ -16,8 +17,8 @@ Four adjustments to autodoc, napoleon and autosummary for this package:
   module of the package that is not documented (``:mod:`.data```) is shown
   as its name without a link;
 * **re-exported constants**: autodoc documents a module's data only when the
-  module's own source has a ``#:`` comment for it; ``asap.benchmark``
-  re-exports ``K_VALUES`` from ``asap.benchmark.run``, where the comment is.
+  module's own source has a ``#:`` comment for it; ``asapbook.benchmark``
+  re-exports ``K_VALUES`` from ``asapbook.benchmark.run``, where the comment is.
   :class:`CommentedDataDocumenter` takes the comment from there;
 * **a colon in a property's first line** is prose, not napoleon's
   ``type: description`` (the package annotates its attributes);
@@ -65,7 +66,11 @@ def resolve(app: Sphinx, env, node, contnode):
         return None
     role, target = node.get("reftype"), node.get("reftarget", "").lstrip(".~")
     if role == "mod":
-        return contnode if target.split(".")[0] in ("asap", "") or "." not in target else None
+        return (
+            contnode
+            if target.split(".")[0] in ("asap", "asapbook", "") or "." not in target
+            else None
+        )
     # a type written as a pair, ``(int, int)``, reaches here as ``(int`` and ``int)``
     target = target.strip("()")
     if target.startswith("_") or target in vars(builtins):
@@ -106,11 +111,13 @@ _COMMENTS: dict[tuple[str, int], list[str]] = {}
 
 
 def collect_comments(app: Sphinx) -> None:
-    """Read the ``#:`` doc-comments of every module of the package, where they are written."""
-    package = importlib.import_module("asap")
-    names = [package.__name__] + [
-        m.name for m in pkgutil.walk_packages(package.__path__, package.__name__ + ".")
-    ]
+    """Read the ``#:`` doc-comments of every module of the two packages, where they are written."""
+    names = []
+    for top in ("asap", "asapbook"):
+        package = importlib.import_module(top)
+        names += [package.__name__] + [
+            m.name for m in pkgutil.walk_packages(package.__path__, package.__name__ + ".")
+        ]
     for name in names:
         module = importlib.import_module(name)
         for (scope, attr), lines in ModuleAnalyzer.for_module(name).find_attr_docs().items():
@@ -129,8 +136,8 @@ class CommentedDataDocumenter(DataDocumenter):
     """Module data, also a constant a package re-exports from the module that comments it.
 
     autodoc documents a module's data only if the module's own source has a
-    ``#:`` comment for it; ``asap.benchmark`` re-exports ``K_VALUES`` from
-    ``asap.benchmark.run``, where the comment is. This documenter takes the
+    ``#:`` comment for it; ``asapbook.benchmark`` re-exports ``K_VALUES`` from
+    ``asapbook.benchmark.run``, where the comment is. This documenter takes the
     comment from there.
     """
 

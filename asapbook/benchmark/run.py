@@ -1,0 +1,407 @@
+"""Running the benchmark: one task with one controller under one sensing condition, and a whole suite."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from asap.control import CONTROLLERS, make_controller
+from asap.loop import Record, simulate
+from asapbook.runner import Runner
+
+from .tasks import (
+    PLANTS,
+    SETTINGS,
+    TEST_SEED,
+    TUNING_SEED,
+    Settings,
+    Task,
+    generate_tasks,
+    make_plant,
+)
+
+__all__ = [
+    "CONDITIONS",
+    "DEFAULTS",
+    "GRIDS",
+    "RUN_COST",
+    "TUNING_CONDITIONS",
+    "TUNING_STEPS",
+    "Result",
+    "replay",
+    "run_one",
+    "run_suite",
+    "tune",
+    "tuning_score",
+]
+
+#: The sensing conditions: overrides of the loop's settings.
+CONDITIONS = {
+    "clean": dict(noise=0.0, delay=0),
+    "noise": dict(noise=1e-3, delay=0),
+    "delay": dict(noise=0.0, delay=3),
+}
+#: The conditions the parameters are tuned on (their mean success).
+TUNING_CONDITIONS = ("clean", "noise")
+#: Step budget of the tuning runs (the headline's first budget).
+TUNING_STEPS = 300
+#: The tuning grids: for each controller its parameters, in the order they are tuned, and the
+#: values tried (one parameter at a time, the others at their best so far).
+GRIDS: dict[str, dict[str, tuple]] = {
+    "asap": {"gain": (0.5, 1.0, 2.0)},
+    "arap-rest": {"gain": (0.5, 1.0, 2.0)},
+    "asap-adaptive": {
+        "gain": (0.5, 1.0, 2.0),
+        "alpha": (0.2, 0.5, 1.0),
+        "min_step": (0.002, 0.01, 0.03),
+    },
+    "dr": {"gain": (0.5, 1.0, 2.0), "k": (1.0, 2.0, 5.0, 10.0)},
+    "broyden": {"gain": (0.5, 1.0, 2.0), "alpha": (0.1, 0.3, 0.6)},
+    "arap": {"gain": (0.5, 1.0, 2.0)},
+    "oracle": {"gain": (0.5, 1.0, 2.0)},
+}
+#: Starting values of the tuning (the defaults of asap.make_controller).
+DEFAULTS = {"gain": 1.0, "k": 5.0, "alpha": 0.5, "min_step": 5e-3}
+#: Rough cost of one loop step [ms] by plant, and the factor of the controllers whose Jacobian
+#: re-solves the plant (the oracle of MuJoCo's rod differences MuJoCo's forces, ~5 ms a step)
+#: or an ARAP model; measured on this benchmark's rods. Only the order in which runs are sent uses it.
+RUN_COST = {
+    "plant": {"arap": 0.5, "elastic": 1.8, "mujoco": 1.0},
+    "controller": {("mujoco", "oracle"): 5.0, "arap": 1.5},
+    "family": {"hard": 2.0},
+}
+
+
+@dataclass
+class Result:
+    """Metrics of one run (task x controller x condition)."""
+
+    task: int
+    plant: str
+    family: str
+    controller: str
+    condition: str
+    success: bool
+    steps: int
+    final_error: float  # largest distance of a servoed point to its target at the end [m]
+    path_length: float  # sum over grippers of the distance their centre travelled [m]
+    max_stretch: float  # largest edge strain over the run (> 0: stretched)
+    max_compression: float  # largest edge compression over the run (> 0: compressed)
+    step_time_us: float  # median controller compute time per step [us]
+    sensed_nodes: int
+    run_time_s: float = 0.0  # process time of the whole run, plant and controller [s]
+    blocked: bool = False  # the strain limit stopped the robot
+    unsettled: int = 0  # control steps whose settle of the plant did not converge
+    split: str = "test"
+    params: dict = field(default_factory=dict)
+
+
+def run_one(
+    task: Task,
+    controller: str,
+    condition: str,
+    settings: Settings = SETTINGS,
+    params: dict | None = None,
+    seed: int = 0,
+    return_record: bool = False,
+    steps: int | None = None,
+) -> Result | tuple[Result, Record]:
+    """Run one task with one controller under one sensing condition and measure it.
+
+    Parameters
+    ----------
+    task : Task
+        The task.
+    controller : str
+        A name of :func:`asap.make_controller`.
+    condition : str
+        A key of :data:`CONDITIONS`.
+    settings : Settings, optional
+        Rods and loop.
+    params : dict, optional
+        The controller's parameters (``k``, ``alpha``).
+    seed : int, optional
+        Seed of the sensing noise (combined with the task and condition).
+    return_record : bool, optional
+        Also return the run's :class:`asap.Record`.
+    steps : int, optional
+        Another step budget than the settings' (the tuning runs use a shorter one).
+
+    Returns
+    -------
+    Result, or (Result, Record)
+    """
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}: use one of {', '.join(CONDITIONS)}")
+    started = time.process_time()
+    params = dict(params or {})
+    rest = task.rest(settings)
+    rig = task.rig
+    plant = make_plant(task.plant, rest, rig, settings, run=True)
+    kw = {"gain": settings.gain, **params}
+    ctrl = make_controller(controller, rest, task.servoed, rig, plant=plant, **kw)
+    loop = settings.loop.replace(
+        seed=(seed, task.id, sorted(CONDITIONS).index(condition)), **CONDITIONS[condition]
+    )
+    if steps is not None:
+        loop = loop.replace(steps=steps)
+    rec = simulate(ctrl, plant, np.asarray(task.targets), loop)
+    per_point = rec.point_errors()[-1]
+    edges = np.diff(rec.shapes, axis=1)
+    rest_len = np.hypot(*np.diff(rest, axis=0).T)
+    strain = np.hypot(edges[..., 0], edges[..., 1]) / rest_len - 1.0
+    centre = rec.grippers[..., :2].reshape(len(rec.grippers), -1, 2)
+    path = float(np.sum(np.hypot(*np.diff(centre, axis=0).transpose(2, 0, 1))))
+    result = Result(
+        task=task.id,
+        plant=task.plant,
+        family=task.family,
+        controller=controller,
+        condition=condition,
+        success=bool(rec.converged),
+        steps=rec.steps,
+        final_error=float(per_point.max()),
+        path_length=path,
+        max_stretch=float(max(strain.max(), 0.0)),
+        max_compression=float(max(0.0, -strain.min())),
+        step_time_us=float(1e6 * np.median(rec.compute_time)) if rec.steps else 0.0,
+        sensed_nodes=int(ctrl.sensed_nodes),
+        run_time_s=time.process_time() - started,
+        blocked=bool(rec.blocked),
+        unsettled=int(np.count_nonzero(~rec.plant_converged)),
+        split=task.split,
+        params=params,
+    )
+    return (result, rec) if return_record else result
+
+
+def replay(
+    task: Task,
+    controller: str,
+    condition: str,
+    settings: Settings = SETTINGS,
+    params: dict | None = None,
+    seed: int = 0,
+) -> tuple[Result, Record]:
+    """``(Result, Record)``: :func:`run_one` exactly as the benchmark runs it, plus the full
+    :class:`asap.Record` of that run (the one :func:`run_one` itself produced)."""
+    return run_one(task, controller, condition, settings, params, seed, return_record=True)
+
+
+def tuning_score(results: Sequence[dict]) -> tuple[float, float]:
+    """How a parameter value did on the tuning runs: ``(success rate, -median final error)``, to maximise."""
+    return (
+        float(np.mean([r["success"] for r in results])),
+        -float(np.median([r["final_error"] for r in results])),
+    )
+
+
+def _run(job) -> dict:
+    task, controller, condition, params, settings, steps = job
+    return asdict(run_one(task, controller, condition, settings, params, steps=steps))
+
+
+def _cost(job) -> float:
+    """An estimate of a run's time [ms] from :data:`RUN_COST` (its full step budget)."""
+    task, controller, _condition, _params, settings, steps = job
+    per_step = RUN_COST["plant"].get(task.plant, 1.0)
+    factors = RUN_COST["controller"]
+    per_step *= factors.get((task.plant, controller), factors.get(controller, 1.0))
+    per_step *= RUN_COST["family"].get(task.family, 1.0)
+    return per_step * (steps if steps is not None else settings.loop.steps)
+
+
+def _suite(job) -> list[Task]:
+    count, plant, seed, settings, split = job
+    return generate_tasks(count, plant, seed, settings, split=split)
+
+
+def _log(msg: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def _tune_rounds(runner, tuning, settings, chosen, sweeps, controllers, say) -> None:
+    """Coordinate search for ``controllers``: round r tunes each one's r-th parameter, one batch."""
+    depth = max(len(GRIDS[c]) for c in controllers)
+    for round_ in range(depth):
+        cells = [
+            (p, c, name, v)
+            for c in controllers
+            if round_ < len(GRIDS[c])
+            for name in [list(GRIDS[c])[round_]]
+            for p in tuning
+            for v in GRIDS[c][name]
+        ]
+        jobs = [
+            (t, c, cond, {**chosen[p][c], name: v}, settings, TUNING_STEPS)
+            for p, c, name, v in cells
+            for t in tuning[p]
+            for cond in TUNING_CONDITIONS
+        ]
+        res = iter(
+            runner.map(
+                _run, jobs, label=f"tuning {'/'.join(controllers)} round {round_ + 1}", cost=_cost
+            )
+        )
+        best: dict = {}
+        for p, c, name, v in cells:
+            score = tuning_score([next(res) for _ in tuning[p] for _ in TUNING_CONDITIONS])
+            sweeps[p][c].setdefault(name, []).append(
+                {"value": v, "success_rate": score[0], "median_final_error": -score[1]}
+            )
+            if (p, c, name) not in best or score > best[(p, c, name)][0]:
+                best[(p, c, name)] = (score, v)
+        for (p, c, name), (score, v) in best.items():
+            chosen[p][c][name] = v
+            say(f"{p} {c}: {name} = {v} (tuning success {score[0]:.0%})")
+
+
+def tune(
+    runner: Runner,
+    tuning: dict[str, list[Task]],
+    settings: Settings = SETTINGS,
+    controllers: Sequence[str] = CONTROLLERS,
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict, dict]:
+    """Tune every controller's parameters per plant on the tuning suites only.
+
+    One parameter at a time in the order of :data:`GRIDS` (the gain first), each
+    value run on every tuning task under :data:`TUNING_CONDITIONS` with a budget of
+    :data:`TUNING_STEPS`; the value with the best :func:`tuning_score` is kept, and
+    the next parameter is tuned with it. Broyden starts from diminishing rigidity
+    with the decay chosen for diminishing rigidity, so it is tuned after it.
+
+    Returns
+    -------
+    (dict, dict)
+        ``chosen[plant][controller]`` parameters, and ``sweeps[plant][controller][param]``
+        rows ``{"value", "success_rate", "median_final_error"}``.
+    """
+    say = log or (lambda _m: None)
+    chosen = {
+        p: {c: {name: DEFAULTS[name] for name in GRIDS[c]} for c in controllers} for p in tuning
+    }
+    sweeps: dict = {p: {c: {} for c in controllers} for p in tuning}
+    first = [c for c in controllers if c != "broyden"]
+    if first:
+        _tune_rounds(runner, tuning, settings, chosen, sweeps, first, say)
+    if "broyden" in controllers:
+        for p in tuning:
+            chosen[p]["broyden"]["k"] = (
+                chosen[p]["dr"]["k"] if "dr" in controllers else DEFAULTS["k"]
+            )
+        _tune_rounds(runner, tuning, settings, chosen, sweeps, ["broyden"], say)
+    return chosen, sweeps
+
+
+def run_suite(
+    tasks_per_plant: int = 200,
+    tuning_tasks: int = 20,
+    workers: int | None = None,
+    settings: Settings = SETTINGS,
+    log: Callable[[str], None] | None = _log,
+    scheduler: str | None = None,
+    plants: Sequence[str] = PLANTS,
+    controllers: Sequence[str] = CONTROLLERS,
+) -> tuple[dict[str, list[Task]], dict[str, list[Task]], dict]:
+    """The whole benchmark: suites, tuning, every test run; returns ``(tuning, test, payload)``.
+
+    Steps: (1) the tuning and test suites of every plant (:func:`asapbook.benchmark.suites`,
+    seeds fixed before tuning); (2) :func:`tune` on the tuning suites only; (3) every
+    test task with every controller (its tuned parameters) under every condition,
+    with the budget of ``settings.loop.steps``. The payload is what
+    :func:`asapbook.benchmark.write_results` stores; its ``machine`` entry lists the
+    environments (Python, NumPy, SciPy, BLAS threads) of the processes that ran.
+
+    The runs go through ``asapbook.runner.Runner``: ``workers=1`` runs
+    them in this process, more workers on a local Dask cluster, and ``scheduler`` on
+    an existing one; every run is seeded by its task and condition, so the results
+    do not depend on where it ran, given the same floating-point kernels. The
+    workers of a local cluster use one BLAS thread; with ``workers=1`` the runs
+    use this process's BLAS threads, and a threaded 111 x 111 solve (MuJoCo's
+    oracle) rounds differently. To reproduce the stored results in this process,
+    set ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` to 1
+    before NumPy is imported, as ``scripts/run_benchmark.py`` does.
+
+    Parameters
+    ----------
+    tasks_per_plant : int, optional
+        Test tasks per plant.
+    tuning_tasks : int, optional
+        Tuning tasks per plant.
+    workers : int, optional
+        Worker processes (default: the machine's CPUs); not with ``scheduler``.
+    settings : Settings, optional
+        Rods and loop.
+    log : callable, optional
+        Where progress messages go (default: stderr with the time); ``None``
+        silences them and the progress display.
+    scheduler : str, optional
+        Address of an existing Dask scheduler to run on.
+    plants, controllers : sequence of str, optional
+        Subsets (for small runs).
+
+    Returns
+    -------
+    (dict, dict, dict)
+        The tuning suites and the test suites by plant, and the results payload.
+
+    Raises
+    ------
+    ValueError
+        If ``workers`` or ``scheduler`` is bad, or both are given.
+    RuntimeError
+        If a run fails (``asapbook.runner.JobError``, a RuntimeError).
+    """
+    say = log or (lambda _msg: None)
+    runner = Runner(workers, scheduler, progress=log is not None)  # checks the arguments first
+    t0 = time.perf_counter()
+    with runner:
+        # the suites are drawn in the workers (asapbook.benchmark.suites's seeds): the tuning suites
+        # first, then the test suites, which are drawn beside the tuning runs (MuJoCo's first:
+        # it takes longest)
+        drawing = {
+            (plant, split): runner.submit(_suite, (count, plant, seed, settings, split))
+            for split, count, seed in (
+                ("tuning", tuning_tasks, TUNING_SEED),
+                ("test", tasks_per_plant, TEST_SEED),
+            )
+            for plant in sorted(plants, key=lambda p: -RUN_COST["plant"].get(p, 1.0))
+        }
+        tuning = {plant: drawing[plant, "tuning"].result() for plant in plants}
+        say(", ".join(f"{p}: {len(tuning[p])} tuning tasks" for p in plants) + " drawn")
+        chosen, sweeps = tune(runner, tuning, settings, controllers, log)
+        t_tune = time.perf_counter() - t0
+        test = {plant: drawing[plant, "test"].result() for plant in plants}
+        say(", ".join(f"{p}: {len(test[p])} test tasks" for p in plants) + " drawn")
+        jobs = [
+            (t, c, cond, chosen[plant][c], settings, None)
+            for plant in plants
+            for t in test[plant]
+            for c in controllers
+            for cond in CONDITIONS
+        ]
+        results = runner.map(_run, jobs, label="test runs", cost=_cost)
+        say(f"{len(results)} runs ({(time.perf_counter() - t0) / 60:.1f} min so far)")
+        environments = runner.environments
+        busy = runner.busy_time
+
+    from .results import results_payload
+
+    payload = results_payload(
+        settings, sweeps, chosen, results, time.perf_counter() - t0, tuning_tasks=tuning_tasks,
+        plants=list(plants), controllers=list(controllers), tuning_time_s=t_tune,
+        compute_time_s=busy,
+    )  # fmt: skip
+    payload["machine"]["workers"] = environments
+    for env in environments:
+        if env["numpy"] != payload["machine"]["numpy"]:
+            say(
+                f"warning: {env['processes']} worker process(es) ran NumPy {env['numpy']}, "
+                f"this process has {payload['machine']['numpy']}: results may differ in the last bits"
+            )
+    return tuning, test, payload
