@@ -203,3 +203,42 @@ def dofs(nodes: Iterable[int]) -> NDArray[np.int_]:
     """Indices of the x, y coordinates of ``nodes`` in the stacking [x1, y1, ...]."""
     idx = np.asarray(list(nodes), dtype=int)
     return np.stack([2 * idx, 2 * idx + 1], axis=1).ravel()
+
+
+def as_gain(gain: object, size: int, what: str) -> NDArray[np.float64]:
+    """The gain K of the law ``v = -K J^+ e`` (eqs. (11), (13)) as a ``size x size`` matrix.
+
+    One rule for the law and for its convergence rates: a positive finite
+    number k (``k I``), a length-``size`` positive diagonal, or a ``size x size``
+    matrix whose symmetric part is positive definite. ``what`` names the vector
+    the gain multiplies, for the error message.
+    """
+    if isinstance(gain, (str, bytes)) or gain is None:
+        raise ValueError(
+            f"the gain must be a positive number or a {size}x{size} matrix, got {gain!r}"
+        )
+    g = as_array(gain, "the gain") if np.ndim(gain) else None
+    if g is None:
+        try:
+            k = float(gain)  # type: ignore[arg-type]
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"the gain must be a positive finite number, got {gain!r}") from exc
+        if (
+            isinstance(gain, (bool, np.bool_, complex, np.complexfloating))
+            or not np.isfinite(k)
+            or k <= 0
+        ):
+            raise ValueError(f"the gain must be a positive finite number, got {gain!r}")
+        return k * np.eye(size)
+    if g.ndim == 1 and g.shape == (size,):
+        g = np.diag(g)
+    if g.shape != (size, size):
+        raise ValueError(
+            f"a gain matrix for {what} must be {size}x{size} (or a length-{size} diagonal), "
+            f"got shape {np.shape(gain)}"
+        )
+    if np.linalg.eigvalsh(0.5 * (g + g.T)).min() <= 0:
+        raise ValueError(
+            "the gain matrix must be positive definite (its symmetric part has an eigenvalue <= 0)"
+        )
+    return g

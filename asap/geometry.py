@@ -24,6 +24,7 @@ __all__ = [
     "imperfect_rest",
     "point_pose",
     "points_at",
+    "ring_rod",
     "rod_length",
     "rod_points",
     "straight_rod",
@@ -84,6 +85,59 @@ def straight_rod(
     o = as_points(np.asarray(origin, dtype=float).reshape(1, -1), "origin", n=1)[0]
     t = np.linspace(0.0, length, n)
     return o + t[:, None] * np.array([np.cos(angle), np.sin(angle)])
+
+
+def ring_rod(
+    n: int, length: float | None = None, *, radius: float | None = None
+) -> NDArray[np.float64]:
+    """Rest shape of a ring: ``n`` nodes evenly spaced on a circle, node 0 on the +x axis.
+
+    A closed rod (``closed=True`` wherever it is used) whose last node is joined
+    to the first, counter-clockwise. Give its ``length``, the perimeter of the
+    polygon (what :func:`rod_length` measures with ``closed=True``), or the
+    ``radius`` of the circle the nodes lie on; not both.
+
+    Parameters
+    ----------
+    n : int
+        Number of nodes, at least 3.
+    length : float, optional
+        Perimeter of the ring's polygon [m], positive.
+    radius : float, optional
+        Radius of the circle through the nodes [m], positive.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 2)`` node positions, node ``k`` at the angle ``2 pi k / n``.
+
+    Raises
+    ------
+    ValueError
+        If ``n`` is not an integer >= 3, or not exactly one of ``length`` and
+        ``radius`` is given as a positive finite number.
+
+    Examples
+    --------
+    >>> ring = ring_rod(4, radius=1.0)
+    >>> ring.round(12) + 0.0
+    array([[ 1.,  0.],
+           [ 0.,  1.],
+           [-1.,  0.],
+           [ 0., -1.]])
+    >>> float(rod_length(ring_rod(30, 1.0), closed=True))
+    1.0
+    """
+    n = _node_count(n)
+    if (length is None) == (radius is None):
+        raise ValueError("give the ring's length (its polygon's perimeter) or its radius, not both")
+    phi = 2 * np.pi * np.arange(n) / n
+    if radius is None:
+        # the polygon's perimeter is the length
+        radius = as_positive(length, "length") / (2 * n * np.sin(np.pi / n))
+    else:
+        radius = as_positive(radius, "radius")
+    return radius * np.c_[np.cos(phi), np.sin(phi)]
 
 
 def arc_rod(n: int, length: float, turning: float) -> NDArray[np.float64]:

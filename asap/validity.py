@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_array, as_count, as_points, dofs
+from ._checks import as_array, as_count, as_gain, as_points, dofs
 from .geometry import _arc_length, wrap_angle
 from .jacobian import gripper_poses_jacobian
 from .model import arap_gradient, asap_gradient, triad_scales
@@ -54,19 +54,6 @@ __all__ = [
     "plant_jacobian",
     "slice_path",
 ]
-
-
-def _gain(gain: object, k: int) -> NDArray[np.float64]:
-    g = np.asarray(gain, dtype=float)
-    if g.ndim == 0:
-        if not (np.isfinite(g) and g > 0):
-            raise ValueError(f"gain must be a positive number or a {k}x{k} matrix, got {gain!r}")
-        return float(g) * np.eye(k)
-    if g.shape != (k, k) or not np.all(np.isfinite(g)):
-        raise ValueError(
-            f"a gain matrix must be {k}x{k} (the model Jacobian has {k} columns), got {g.shape}"
-        )
-    return g
 
 
 def convergence_rates(
@@ -121,7 +108,7 @@ def convergence_rates(
             f"J_plant and J_model must be matrices of the same shape, got {Jp.shape} and {Jm.shape}"
         )
     m, k = Jm.shape
-    K = _gain(gain, k)
+    K = as_gain(gain, k, "the model Jacobian's columns")
     P = np.linalg.pinv(Jm)
     M = Jp @ K @ P if m <= k else P @ Jp @ K
     lam = np.linalg.eigvals(M)

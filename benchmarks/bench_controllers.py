@@ -88,8 +88,10 @@ def measure(n: int, law: int):
     q, poses = deformed(rest, law, kw)
     q_s = q[kw["servoed"]].copy()
     q_sd = q_s + 0.01  # any target: the cost does not depend on it
-    asap_ctrl = asap.ShapeController(rest, **kw)
-    online = asap.make_controller("arap", rest, **kw)
+    servoed = kw["servoed"]
+    rig = asap.Rig(**{k: v for k, v in kw.items() if k != "servoed"})
+    asap_ctrl = asap.ShapeController(rest, servoed, rig)
+    online = asap.make_controller("arap", rest, servoed, rig)
     v_a = asap_ctrl.velocity(q_s, q_sd, poses)  # warm up (law 11 caches -k J^+ on first call)
     online.observe(q)
     v_o = online.velocity(q_s, q_sd, poses)
@@ -103,7 +105,7 @@ def measure(n: int, law: int):
         online.velocity(q_s, q_sd, poses)
 
     # the same controller with its lean path switched off: every input checked, J^+ e by SVD
-    general = asap.ShapeController(rest, **kw)
+    general = asap.ShapeController(rest, servoed, rig)
     general._step = None
 
     def general_step():

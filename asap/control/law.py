@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._checks import (
     as_array,
+    as_gain,
     as_nodes,
     as_optional_positive,
     as_points,
@@ -32,6 +33,7 @@ from ..features import Feature, Points, Positions, make_feature
 from ..jacobian import gripper_poses_jacobian
 from ..rig import Rig
 from .inverse import DAMPING, damped_pinv
+from .sources import OfflineASAP
 
 __all__ = ["JacobianSource", "ShapeController", "limit_command"]
 
@@ -66,38 +68,6 @@ class JacobianSource(Protocol):
         self, q_s: NDArray[np.float64], gripper_state: NDArray[np.float64] | None
     ) -> NDArray[np.float64]:
         """The Jacobian at the sensed servoed positions and the grippers' state."""
-
-
-def _gain_matrix(gain: object, size: int, what: str) -> NDArray[np.float64]:
-    if isinstance(gain, (str, bytes)) or gain is None:
-        raise ValueError(
-            f"the gain must be a positive number or a {size}x{size} matrix, got {gain!r}"
-        )
-    g = as_array(gain, "the gain") if np.ndim(gain) else None
-    if g is None:
-        try:
-            k = float(gain)  # type: ignore[arg-type]
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"the gain must be a positive finite number, got {gain!r}") from exc
-        if (
-            isinstance(gain, (bool, np.bool_, complex, np.complexfloating))
-            or not np.isfinite(k)
-            or k <= 0
-        ):
-            raise ValueError(f"the gain must be a positive finite number, got {gain!r}")
-        return k * np.eye(size)
-    if g.ndim == 1 and g.shape == (size,):
-        g = np.diag(g)
-    if g.shape != (size, size):
-        raise ValueError(
-            f"a gain matrix for {what} must be {size}x{size} (or a length-{size} diagonal), "
-            f"got shape {np.shape(gain)}"
-        )
-    if np.linalg.eigvalsh(0.5 * (g + g.T)).min() <= 0:
-        raise ValueError(
-            "the gain matrix must be positive definite (its symmetric part has an eigenvalue <= 0)"
-        )
-    return g
 
 
 def limit_command(
@@ -139,15 +109,15 @@ class ShapeController:
     With the default source this is the paper's controller: J_sg of eq. (9)
     computed once, offline, from the rest shape, and at run time only the
     servoed positions (and, for law (13), the gripper poses the robot knows)
-    are needed. The grasp is a :class:`asap.Rig`, or given by keywords:
+    are needed. The grasp is a :class:`asap.Rig`:
 
-    * ``gripped``: nodes whose positions the robots set; law (11),
+    * its ``gripped`` nodes are held by position grippers; law (11),
       ``v_g = -k_g J_sg^+ e_s``, returns one ``[v_x, v_y]`` row per gripped node;
-    * ``grippers``: pairs of adjacent nodes ``(i, i+1)``, each held by one
+    * its ``grippers`` are pairs of adjacent nodes ``(i, i+1)``, each held by one
       gripper that also sets its orientation; law (13),
       ``v_p = -k_p J_sp^+ e_s`` with ``J_sp = J_sg J_gp`` and J_gp of eq. (12),
       returns one ``[v_x, v_y, omega]`` row per gripper;
-    * ``anchored`` nodes are fixed: the paper's gripped set with zero velocity.
+    * its ``anchored`` nodes are fixed: the paper's gripped set with zero velocity.
 
     Parameters
     ----------
@@ -155,10 +125,8 @@ class ShapeController:
         ``(n, 2)`` rest shape.
     servoed : sequence of int
         The servoed (measured) nodes; rows of the error follow this order.
-    rig : Rig, optional
-        The grasp; alternatively ``gripped`` or ``grippers`` (and ``anchored``, ``closed``).
-    gripped, grippers, anchored, closed
-        The grasp by keywords, as the fields of :class:`asap.Rig`.
+    rig : Rig
+        The grasp (a ring rig for a closed rod).
     gain : float or array_like, optional
         A positive scalar, or a positive-definite matrix (or its diagonal) of the
         size of the stacked velocity vector (2 per position gripper, 3 per pose
@@ -192,7 +160,7 @@ class ShapeController:
     --------
     >>> import numpy as np, asap
     >>> rest = asap.straight_rod(21, 1.0)
-    >>> ctrl = asap.ShapeController(rest, servoed=[10], gripped=[0, 20])
+    >>> ctrl = asap.ShapeController(rest, [10], asap.Rig(gripped=[0, 20]))
     >>> # the middle node 1 cm too high: both ends move down at 1 cm/s
     >>> ctrl.velocity(rest[[10]] + [0.0, 0.01], rest[[10]]).round(4)
     array([[ 0.  , -0.01],
@@ -203,12 +171,9 @@ class ShapeController:
         self,
         rest: ArrayLike,
         servoed: Sequence[int],
-        rig: Rig | None = None,
-        gripped: Sequence[int] | None = None,
-        grippers: Sequence[tuple[int, int]] | None = None,
-        anchored: Sequence[int] = (),
+        rig: Rig,
+        *,
         gain: float | ArrayLike = 1.0,
-        closed: bool = False,
         feature: str = "position",
         weights: ArrayLike | None = None,
         source: JacobianSource | None = None,
@@ -216,7 +181,11 @@ class ShapeController:
         max_speed: float | None = None,
         max_rate: float | None = None,
     ) -> None:
-        rig = _rig_from(rig, gripped, grippers, anchored, closed)
+        if not isinstance(rig, Rig):
+            raise ValueError(
+                f"rig must be an asap.Rig (e.g. asap.Rig(gripped=[0, 19]) or "
+                f"asap.Rig.both_ends(20)), got {type(rig).__name__}"
+            )
         c = as_rest(rest, rig.closed)
         servoed_list = as_nodes(servoed, "servoed", len(c))
         c = rig.check(c, servoed=servoed_list)
@@ -224,11 +193,9 @@ class ShapeController:
         self._rig = rig
         self._servoed = tuple(servoed_list)
         self._feature = make_feature(feature, servoed_list, weights)
-        self._gain = frozen(_gain_matrix(gain, rig.state_size, "the stacked gripper velocities"))
+        self._gain = frozen(as_gain(gain, rig.state_size, "the stacked gripper velocities"))
         self._grip_lengths = frozen(rig.grip_lengths(c))
         if source is None:
-            from .sources import OfflineASAP
-
             source = OfflineASAP(c, rig, servoed_list)
         elif source.rig != rig or tuple(source.servoed) != self._servoed:
             raise ValueError(
@@ -477,34 +444,6 @@ class ShapeController:
             f"ShapeController({type(self._source).__name__}, law {self.law}, "
             f"servoed={list(self._servoed)}, {self._rig})"
         )
-
-
-def _rig_from(rig, gripped, grippers, anchored, closed) -> Rig:
-    if rig is None:
-        if (gripped is None) == (grippers is None):
-            raise ValueError(
-                "give exactly one of gripped= (position-only grippers, law (11)) or "
-                "grippers= (pose grippers holding node pairs, law (13)), or a rig="
-            )
-        if gripped is not None and len(list(gripped)) == 0:
-            raise ValueError("no gripped node given: list at least one")
-        if grippers is not None and len(list(grippers)) == 0:
-            raise ValueError("no gripper given: list at least one node pair (i, i+1)")
-        return Rig(
-            gripped=() if gripped is None else gripped,
-            grippers=() if grippers is None else grippers,
-            anchored=anchored,
-            closed=closed,
-        )
-    if not isinstance(rig, Rig):
-        raise ValueError(f"rig must be an asap.Rig, got {type(rig).__name__}")
-    if gripped is not None or grippers is not None or len(list(anchored)):
-        raise ValueError(
-            "give the grasp either as rig= or as gripped=/grippers=/anchored=, not both"
-        )
-    if closed and not rig.closed:
-        raise ValueError("closed=True but the rig is open: build the rig with closed=True")
-    return rig
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,15 @@
-"""Controllers by name: one law, five Jacobian sources."""
+"""Controllers by name: one law, seven Jacobian sources."""
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 
 from numpy.typing import ArrayLike
 
 from .._checks import as_rest
 from ..rig import Rig
-from .law import ShapeController, _rig_from
+from .law import ShapeController
 from .sources import (
     AdaptiveASAP,
     Broyden,
@@ -19,61 +20,59 @@ from .sources import (
     RestARAP,
 )
 
-__all__ = ["CONTROLLERS", "make_controller"]
+__all__ = ["CONTROLLERS", "LAW_OPTIONS", "SOURCES", "make_controller"]
 
+#: The Jacobian source of each name :func:`make_controller` knows, in the order the book
+#: reports them.
+SOURCES = {
+    "asap": OfflineASAP,
+    "arap-rest": RestARAP,
+    "asap-adaptive": AdaptiveASAP,
+    "dr": DiminishingRigidity,
+    "broyden": Broyden,
+    "arap": OnlineARAP,
+    "oracle": Oracle,
+}
 #: The names :func:`make_controller` knows, in the order the book reports them.
-CONTROLLERS = ("asap", "arap-rest", "asap-adaptive", "dr", "broyden", "arap", "oracle")
+CONTROLLERS = tuple(SOURCES)
+#: The options of the law itself (:class:`asap.ShapeController`), whatever the source.
+LAW_OPTIONS = ("gain", "feature", "weights", "damping", "max_speed", "max_rate")
+
+
+def _source_options(name: str) -> tuple[str, ...]:
+    """The options of the Jacobian source ``name`` (the keywords of its class beyond the grasp)."""
+    params = inspect.signature(SOURCES[name].__init__).parameters
+    return tuple(p for p in params if p not in ("self", "rest", "rig", "servoed"))
 
 
 def make_controller(
-    name: str,
-    rest: ArrayLike,
-    servoed: Sequence[int],
-    rig: Rig | None = None,
-    *,
-    gripped: Sequence[int] | None = None,
-    grippers: Sequence[tuple[int, int]] | None = None,
-    anchored: Sequence[int] = (),
-    gain=1.0,
-    closed: bool = False,
-    plant=None,
-    k: float = 5.0,
-    alpha: float = 0.5,
-    min_step: float = 5e-3,
-    trust: float = 1.0,
-    feature: str = "position",
-    weights=None,
-    damping: float | None = None,
+    name: str, rest: ArrayLike, servoed: Sequence[int], rig: Rig, **options: object
 ) -> ShapeController:
     """Build the law ``v = -K J^+ e`` (eqs. (11), (13)) with a Jacobian source chosen by name.
+
+    The options are the law's own (``gain``, ``feature``, ``weights``, ``damping``,
+    ``max_speed``, ``max_rate``: :class:`asap.ShapeController`) and the source's
+    (forwarded to its class, as ``scipy.optimize.minimize`` forwards its
+    ``options``); any other is refused with the list of the valid ones.
 
     Parameters
     ----------
     name : {"asap", "arap-rest", "asap-adaptive", "dr", "broyden", "arap", "oracle"}
-        The offline ASAP Jacobian of eq. (9); the ARAP Jacobian at rest (constant);
-        ASAP with a guarded Broyden correction; diminishing rigidity; Broyden
-        (adaptive, from diminishing rigidity); online ARAP; or the plant's own
-        Jacobian (needs ``plant``).
+        The offline ASAP Jacobian of eq. (9) (:class:`asap.OfflineASAP`); the ARAP
+        Jacobian at rest (:class:`asap.RestARAP`); ASAP with a guarded Broyden
+        correction (:class:`asap.AdaptiveASAP`: ``alpha``, ``min_step``, ``trust``,
+        ``reset``); diminishing rigidity (:class:`asap.DiminishingRigidity`: ``k``);
+        Broyden from diminishing rigidity (:class:`asap.Broyden`: ``k``, ``alpha``);
+        online ARAP (:class:`asap.OnlineARAP`); or the plant's own Jacobian
+        (:class:`asap.Oracle`: ``plant``, required, and ``eps``).
     rest : array_like
         ``(n, 2)`` rest shape.
     servoed : sequence of int
         The servoed nodes.
-    rig : Rig, optional
-        The grasp (or ``gripped`` / ``grippers`` / ``anchored`` / ``closed``).
-    gain : float or array_like, optional
-        The gain K.
-    plant : Plant, optional
-        The simulated rod, for ``"oracle"``.
-    k : float, optional
-        Diminishing-rigidity decay (1/m), for ``"dr"`` and ``"broyden"``.
-    alpha : float, optional
-        Broyden rate, for ``"broyden"`` and ``"asap-adaptive"``.
-    min_step, trust : float, optional
-        Safeguards of ``"asap-adaptive"`` (:class:`asap.AdaptiveASAP`).
-    damping : float, optional
-        The law's singularity-robust threshold (default :data:`asap.control.DAMPING`).
-    feature, weights
-        As :class:`asap.ShapeController`.
+    rig : Rig
+        The grasp.
+    **options
+        The law's options and the source's.
 
     Returns
     -------
@@ -82,37 +81,40 @@ def make_controller(
     Raises
     ------
     ValueError
-        For an unknown name or invalid parameters.
+        For an unknown name or option, a missing plant for the oracle, or invalid values.
 
     Examples
     --------
     >>> import asap
     >>> rest = asap.straight_rod(30, 1.0)
     >>> ctrl = asap.make_controller("dr", rest, [10, 20], asap.Rig.both_ends(30), k=2.0)
-    >>> ctrl.velocity(rest[[10, 20]], rest[[10, 20]]).shape
-    (2, 2)
+    >>> ctrl.source.k, ctrl.velocity(rest[[10, 20]], rest[[10, 20]]).shape
+    (2.0, (2, 2))
     """
-    if name not in CONTROLLERS:
+    if not isinstance(name, str) or name not in SOURCES:
         raise ValueError(f"unknown controller {name!r}: use one of {', '.join(CONTROLLERS)}")
-    rig = _rig_from(rig, gripped, grippers, anchored, closed)
+    if not isinstance(rig, Rig):
+        raise ValueError(f"rig must be an asap.Rig, got {type(rig).__name__}")
+    own = _source_options(name)
+    unknown = sorted(set(options) - set(own) - set(LAW_OPTIONS))
+    if unknown:
+        raise ValueError(
+            f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} of the "
+            f"{name!r} controller: its source ({SOURCES[name].__name__}) takes "
+            f"{', '.join(own) or 'none'}, the law takes {', '.join(LAW_OPTIONS)}"
+        )
+    law = {k: v for k, v in options.items() if k in LAW_OPTIONS}
+    if law.get("damping", 0.0) is None:
+        del law["damping"]  # the law's default
     c = as_rest(rest, rig.closed)
-    if name == "asap":
-        src = OfflineASAP(c, rig, servoed)
-    elif name == "arap-rest":
-        src = RestARAP(c, rig, servoed)
-    elif name == "asap-adaptive":
-        src = AdaptiveASAP(c, rig, servoed, alpha=alpha, min_step=min_step, trust=trust)
-    elif name == "dr":
-        src = DiminishingRigidity(c, rig, servoed, k=k)
-    elif name == "broyden":
-        src = Broyden(c, rig, servoed, k=k, alpha=alpha)
-    elif name == "arap":
-        src = OnlineARAP(c, rig, servoed)
-    else:
+    kw = {k: v for k, v in options.items() if k in own}
+    if name == "oracle":
+        plant = kw.pop("plant", None)
         if plant is None:
-            raise ValueError("the oracle controller needs the plant")
-        src = Oracle(plant, c, rig, servoed)
-    extra = {} if damping is None else {"damping": damping}
-    return ShapeController(
-        c, servoed, rig, gain=gain, feature=feature, weights=weights, source=src, **extra
-    )
+            raise ValueError(
+                "the oracle controller needs the plant: make_controller(..., plant=rod)"
+            )
+        src = Oracle(plant, c, rig, servoed, **kw)
+    else:
+        src = SOURCES[name](c, rig, servoed, **kw)
+    return ShapeController(c, servoed, rig, source=src, **law)

@@ -44,6 +44,7 @@ from .._checks import (
 from ..geometry import S, _arc_length
 from ..jacobian import gripper_poses_jacobian, servo_jacobian
 from ..model import ASAPModel
+from ..plants import ARAPRod, fd_equilibrium_jacobian
 from ..rig import Rig
 
 __all__ = [
@@ -280,8 +281,6 @@ class OnlineARAP(_Source):
 
     def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int]) -> None:
         super().__init__(rest, rig, servoed)
-        from ..plants import ARAPRod
-
         self._model = ARAPRod(self.rest, rig)
         self._rows = dofs(self.servoed)
         self._cols = np.arange(2 * len(rig.held))
@@ -339,8 +338,6 @@ class Oracle(_Source):
         """Read the plant's Jacobian at its current (true) state."""
         state = np.asarray(gripper_state, dtype=float).reshape(-1, self.rig.gripper_dof)
         if not hasattr(self.plant, "equilibrium_jacobian"):
-            from ..plants import fd_equilibrium_jacobian
-
             base = self.plant.shape[list(self.plant.constrained)].copy()
             order = [list(self.plant.constrained).index(i) for i in self.rig.constrained]
             anchors = base[order][len(self.rig.held) :]
@@ -380,8 +377,6 @@ class RestARAP(_Source):
 
     def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int]) -> None:
         super().__init__(rest, rig, servoed)
-        from ..plants import ARAPRod
-
         model = ARAPRod(self.rest, rig)
         cols = np.arange(2 * len(rig.held))
         self.J_rest = frozen(model.equilibrium_jacobian()[dofs(self.servoed)][:, cols])

@@ -2,17 +2,32 @@
 
 * :class:`ASAPRod`: the paper's own linear model (law (11) is exact on it);
 * :class:`ARAPRod`: the paper's simulation model (Sect. V-A);
-* :class:`ElasticRod`: a planar discrete elastic rod (stretching, bending, gravity).
+* :class:`ElasticRod`: a planar discrete elastic rod (stretching, bending, gravity);
+* :class:`MujocoRod`: MuJoCo's rod (``pip install asap[mujoco]``; imported on first use).
 
-All follow :class:`Plant`; :func:`fd_equilibrium_jacobian` differentiates any of them.
+All follow :class:`Plant`; :func:`make_plant` builds one by name, and
+:func:`fd_equilibrium_jacobian` differentiates any of them.
 """
 
 from .arap import ARAPRod
 from .asap_rod import ASAPRod
 from .base import Plant, PlantError, fd_equilibrium_jacobian
 from .elastic import ElasticRod
+from .registry import PLANTS, make_plant
+from .stiffness import EA, EI
 
-__all__ = ["ARAPRod", "ASAPRod", "ElasticRod", "Plant", "PlantError", "fd_equilibrium_jacobian"]
+__all__ = [
+    "EA",
+    "EI",
+    "PLANTS",
+    "ARAPRod",
+    "ASAPRod",
+    "ElasticRod",
+    "Plant",
+    "PlantError",
+    "fd_equilibrium_jacobian",
+    "make_plant",
+]
 
 
 def __getattr__(name: str):

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._checks import dofs
 from ..jacobian import servo_jacobian
 from ..model import ASAPModel
 from ..rig import Rig
@@ -91,8 +92,6 @@ class ASAPRod(_Plant):
 
     def equilibrium_jacobian(self) -> NDArray[np.float64]:
         """The constant derivative of the equilibrium w.r.t. the constrained positions, ``(2n, 2n_c)``."""
-        from .._checks import dofs
-
         nc = len(self.constrained)
         J = np.zeros((2 * self.n, 2 * nc))
         J[dofs(self.constrained), np.arange(2 * nc)] = 1.0

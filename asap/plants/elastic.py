@@ -28,6 +28,7 @@ from .._checks import as_finite_number, as_points, as_positive
 from ..geometry import S
 from ..rig import Rig
 from ._newton import EPS, _NewtonPlant
+from .stiffness import EA, EI
 
 __all__ = ["MAX_STIFFNESS_RATIO", "ElasticRod"]
 
@@ -62,9 +63,9 @@ class ElasticRod(_NewtonPlant):
     closed : bool, optional
         A closed ring.
     EA : float, optional
-        Stretching stiffness [N], positive.
+        Stretching stiffness [N], positive (default :data:`asap.plants.EA`).
     EI : float, optional
-        Bending stiffness [N m^2], positive.
+        Bending stiffness [N m^2], positive (default :data:`asap.plants.EI`).
     weight : float, optional
         Weight per unit length [N/m] along ``-y``.
     forces : array_like, optional
@@ -92,8 +93,8 @@ class ElasticRod(_NewtonPlant):
         rest: ArrayLike,
         constrained: Sequence[int] | Rig,
         closed: bool = False,
-        EA: float = 1e4,
-        EI: float = 1.0,
+        EA: float = EA,
+        EI: float = EI,
         weight: float = 0.0,
         forces: ArrayLike | None = None,
         tol: float = 1e-10,

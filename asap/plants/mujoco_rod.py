@@ -94,6 +94,7 @@ from .._checks import as_number, as_positive, dofs
 from ..rig import Rig
 from .asap_rod import ASAPRod
 from .base import PlantError, _as_flag, _Plant
+from .stiffness import EA, EI
 
 __all__ = ["MujocoRod"]
 
@@ -192,8 +193,8 @@ class MujocoRod(_Plant):
         constrained: Sequence[int] | Rig,
         closed: bool = False,
         *,
-        EI: float = 1.0,
-        EA: float = 1e4,
+        EI: float = EI,
+        EA: float = EA,
         radius: float = 0.005,
         tol: float = 1e-6,
         max_steps: int = 5000,

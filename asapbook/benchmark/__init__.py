@@ -1,6 +1,7 @@
 """A side-by-side benchmark of shape-servoing Jacobians on simulated rods.
 
 * :mod:`asapbook.benchmark.tasks`: the seeded task suites (:func:`generate_tasks`);
+* :mod:`asapbook.benchmark.protocol`: the sensing conditions and the tuning grids;
 * :mod:`asapbook.benchmark.run`: one run (:func:`run_one`) and the whole suite (:func:`run_suite`);
 * :mod:`asapbook.benchmark.results`: the results file (:func:`write_results`, :func:`load_results`)
   and the tables the book's chapter draws from it.
@@ -8,10 +9,12 @@
 
 from asap.control import CONTROLLERS
 
+from .protocol import CONDITIONS, DEFAULTS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
 from .results import (
     DETERMINISTIC_FIELDS,
     RESULT_KEYS,
     TIMING_FIELDS,
+    Result,
     budget_curve,
     grouped,
     headline,
@@ -30,13 +33,7 @@ from .results import (
     write_results,
 )
 from .run import (
-    CONDITIONS,
-    DEFAULTS,
-    GRIDS,
     RUN_COST,
-    TUNING_CONDITIONS,
-    TUNING_STEPS,
-    Result,
     replay,
     run_one,
     run_suite,

@@ -6,7 +6,7 @@ import json
 import os
 import platform
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -14,13 +14,14 @@ from asap.control import CONTROLLERS
 from asapbook.report import Table
 from asapbook.stats import bootstrap_median, holm, mcnemar, wilson_interval
 
-from .run import CONDITIONS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS, Result
+from .protocol import CONDITIONS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
 from .tasks import BUDGETS, PLANTS, STEP_BUDGET, TEST_SEED, TUNING_SEED, Settings, Task
 
 __all__ = [
     "DETERMINISTIC_FIELDS",
     "RESULT_KEYS",
     "TIMING_FIELDS",
+    "Result",
     "budget_curve",
     "grouped",
     "headline",
@@ -38,6 +39,31 @@ __all__ = [
     "with_task_fields",
     "write_results",
 ]
+
+
+@dataclass
+class Result:
+    """Metrics of one run (task x controller x condition)."""
+
+    task: int
+    plant: str
+    family: str
+    controller: str
+    condition: str
+    success: bool
+    steps: int
+    final_error: float  # largest distance of a servoed point to its target at the end [m]
+    path_length: float  # sum over grippers of the distance their centre travelled [m]
+    max_stretch: float  # largest edge strain over the run (> 0: stretched)
+    max_compression: float  # largest edge compression over the run (> 0: compressed)
+    step_time_us: float  # median controller compute time per step [us]
+    sensed_nodes: int
+    run_time_s: float = 0.0  # process time of the whole run, plant and controller [s]
+    blocked: bool = False  # the strain limit stopped the robot
+    unsettled: int = 0  # control steps whose settle of the plant did not converge
+    split: str = "test"
+    params: dict = field(default_factory=dict)
+
 
 #: Keys a results file must have (checked by :func:`write_results` and :func:`load_results`).
 RESULT_KEYS = (

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 
 import numpy as np
 
@@ -13,6 +13,8 @@ from asap.control import CONTROLLERS, make_controller
 from asap.loop import Record, simulate
 from asapbook.runner import Runner
 
+from .protocol import CONDITIONS, DEFAULTS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
+from .results import Result, results_payload
 from .tasks import (
     PLANTS,
     SETTINGS,
@@ -25,13 +27,7 @@ from .tasks import (
 )
 
 __all__ = [
-    "CONDITIONS",
-    "DEFAULTS",
-    "GRIDS",
     "RUN_COST",
-    "TUNING_CONDITIONS",
-    "TUNING_STEPS",
-    "Result",
     "replay",
     "run_one",
     "run_suite",
@@ -39,33 +35,6 @@ __all__ = [
     "tuning_score",
 ]
 
-#: The sensing conditions: overrides of the loop's settings.
-CONDITIONS = {
-    "clean": dict(noise=0.0, delay=0),
-    "noise": dict(noise=1e-3, delay=0),
-    "delay": dict(noise=0.0, delay=3),
-}
-#: The conditions the parameters are tuned on (their mean success).
-TUNING_CONDITIONS = ("clean", "noise")
-#: Step budget of the tuning runs (the headline's first budget).
-TUNING_STEPS = 300
-#: The tuning grids: for each controller its parameters, in the order they are tuned, and the
-#: values tried (one parameter at a time, the others at their best so far).
-GRIDS: dict[str, dict[str, tuple]] = {
-    "asap": {"gain": (0.5, 1.0, 2.0)},
-    "arap-rest": {"gain": (0.5, 1.0, 2.0)},
-    "asap-adaptive": {
-        "gain": (0.5, 1.0, 2.0),
-        "alpha": (0.2, 0.5, 1.0),
-        "min_step": (0.002, 0.01, 0.03),
-    },
-    "dr": {"gain": (0.5, 1.0, 2.0), "k": (1.0, 2.0, 5.0, 10.0)},
-    "broyden": {"gain": (0.5, 1.0, 2.0), "alpha": (0.1, 0.3, 0.6)},
-    "arap": {"gain": (0.5, 1.0, 2.0)},
-    "oracle": {"gain": (0.5, 1.0, 2.0)},
-}
-#: Starting values of the tuning (the defaults of asap.make_controller).
-DEFAULTS = {"gain": 1.0, "k": 5.0, "alpha": 0.5, "min_step": 5e-3}
 #: Rough cost of one loop step [ms] by plant, and the factor of the controllers whose Jacobian
 #: re-solves the plant (the oracle of MuJoCo's rod differences MuJoCo's forces, ~5 ms a step)
 #: or an ARAP model; measured on this benchmark's rods. Only the order in which runs are sent uses it.
@@ -74,30 +43,6 @@ RUN_COST = {
     "controller": {("mujoco", "oracle"): 5.0, "arap": 1.5},
     "family": {"hard": 2.0},
 }
-
-
-@dataclass
-class Result:
-    """Metrics of one run (task x controller x condition)."""
-
-    task: int
-    plant: str
-    family: str
-    controller: str
-    condition: str
-    success: bool
-    steps: int
-    final_error: float  # largest distance of a servoed point to its target at the end [m]
-    path_length: float  # sum over grippers of the distance their centre travelled [m]
-    max_stretch: float  # largest edge strain over the run (> 0: stretched)
-    max_compression: float  # largest edge compression over the run (> 0: compressed)
-    step_time_us: float  # median controller compute time per step [us]
-    sensed_nodes: int
-    run_time_s: float = 0.0  # process time of the whole run, plant and controller [s]
-    blocked: bool = False  # the strain limit stopped the robot
-    unsettled: int = 0  # control steps whose settle of the plant did not converge
-    split: str = "test"
-    params: dict = field(default_factory=dict)
 
 
 def run_one(
@@ -143,7 +88,9 @@ def run_one(
     rig = task.rig
     plant = make_plant(task.plant, rest, rig, settings, run=True)
     kw = {"gain": settings.gain, **params}
-    ctrl = make_controller(controller, rest, task.servoed, rig, plant=plant, **kw)
+    if controller == "oracle":
+        kw["plant"] = plant
+    ctrl = make_controller(controller, rest, task.servoed, rig, **kw)
     loop = settings.loop.replace(
         seed=(seed, task.id, sorted(CONDITIONS).index(condition)), **CONDITIONS[condition]
     )
@@ -389,8 +336,6 @@ def run_suite(
         say(f"{len(results)} runs ({(time.perf_counter() - t0) / 60:.1f} min so far)")
         environments = runner.environments
         busy = runner.busy_time
-
-    from .results import results_payload
 
     payload = results_payload(
         settings, sweeps, chosen, results, time.perf_counter() - t0, tuning_tasks=tuning_tasks,

@@ -26,11 +26,14 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 from numpy.typing import NDArray
 
+from asap import plants
 from asap._checks import as_count, as_flag, as_positive
 from asap.geometry import arc_rod, edge_strain, imperfect_rest
 from asap.loop import LoopSettings
-from asap.plants import ARAPRod, ElasticRod, PlantError
+from asap.plants import PlantError
 from asap.rig import Rig
+
+from .. import rods
 
 __all__ = [
     "BUDGETS",
@@ -115,8 +118,8 @@ class Settings:
     n: int = 40
     length: float = 1.0
     gain: float = 1.0
-    EA: float = 4e5
-    EI: float = 1.0
+    EA: float = rods.EA
+    EI: float = rods.EI
     settle_steps: int = 300
     loop: LoopSettings = field(default_factory=_default_loop)
 
@@ -233,7 +236,8 @@ def make_plant(
     run: bool = False,
 ):
     """The simulated rod: ``"arap"`` (the paper's simulation model), ``"elastic"`` (the
-    discrete elastic rod) or ``"mujoco"`` (MuJoCo's rod at the same stiffness).
+    discrete elastic rod) or ``"mujoco"`` (MuJoCo's rod at the same stiffness), built by
+    :func:`asap.plants.make_plant`.
 
     The benchmark's plants report a solve that did not settle (``converged`` False,
     recorded per step) rather than raise: a task whose drive does not settle is
@@ -241,16 +245,14 @@ def make_plant(
     then stops a settle after ``settings.settle_steps`` steps (a task's drive keeps
     ``asap.plants.MujocoRod``'s default, so that its targets are equilibria).
     """
+    if kind not in PLANTS:
+        raise ValueError(f"unknown plant {kind!r}: use one of {', '.join(PLANTS)}")
     if kind == "arap":
-        return ARAPRod(rest, constrained, strict=False)
-    if kind == "elastic":
-        return ElasticRod(rest, constrained, EA=settings.EA, EI=settings.EI, strict=False)
-    if kind == "mujoco":
-        from asap.plants import MujocoRod
-
-        cap = {"max_steps": settings.settle_steps} if as_flag(run, "run") else {}
-        return MujocoRod(rest, constrained, EA=settings.EA, EI=settings.EI, strict=False, **cap)
-    raise ValueError(f"unknown plant {kind!r}: use one of {', '.join(PLANTS)}")
+        return plants.make_plant("arap", rest, constrained, strict=False)
+    stiffness = {"EA": settings.EA, "EI": settings.EI, "strict": False}
+    if kind == "mujoco" and as_flag(run, "run"):
+        stiffness["max_steps"] = settings.settle_steps
+    return plants.make_plant(kind, rest, constrained, **stiffness)
 
 
 def drive(

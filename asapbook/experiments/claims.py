@@ -49,22 +49,21 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from asap import plants
 from asap.control import ShapeController
-from asap.geometry import rod_length, straight_rod
+from asap.geometry import ring_rod, rod_length, straight_rod
 from asap.jacobian import servo_jacobian
 from asap.loop import LoopSettings, Record, simulate
 from asap.model import ASAPModel, triad_scales
-from asap.plants import ARAPRod, ElasticRod
 from asap.rig import Rig
 from asap.validity import convergence_rates, plant_jacobian
 
+from .. import rods
 from . import fig3
 from .table1 import GEOMETRIES
 from .table1 import SETTINGS as TABLE1_SETTINGS
 
 __all__ = [
-    "EA",
-    "EI",
     "FIG3_LENGTH",
     "FIG3_POINTS",
     "FINE_NODES",
@@ -95,7 +94,6 @@ __all__ = [
     "model_jacobian",
     "ring_case",
     "ring_rates",
-    "ring_rest",
     "ring_servoed",
     "ring_theory_rate",
     "run",
@@ -119,8 +117,6 @@ LENGTH_SWEEP_NODES = 51
 FINE_NODES = 601
 """Nodes of the elastic plant, whatever the controller's n (600 segments: a multiple of every
 entry of :data:`SEGMENTS`)."""
-EA, EI = 4e5, 1.0
-"""Stretching [N] and bending [N m^2] stiffness of the elastic plant (the benchmark's rod)."""
 
 FIG3_LENGTH = 1.0
 """Length [m] at which :data:`asapbook.experiments.fig3.STAGES` places the grippers."""
@@ -482,23 +478,26 @@ def task(name: str, n: int, length: float) -> Task:
     raise ValueError(f"unknown task {name!r}: use 'fig3' or 'table1'")
 
 
+def _fine_plant(rest: NDArray[np.float64], constrained: list[int]):
+    """The fine elastic rod behind :class:`Resampled`, at the book's stiffness."""
+    return plants.make_plant("elastic", rest, constrained, EA=rods.EA, EI=rods.EI, strict=False)
+
+
 def make_plant(kind: str, t: Task):
     """The plant of a task: ``"arap"`` (an ARAP rod of the task's n) or ``"elastic"``.
 
     ``"elastic"`` is an :class:`asap.ElasticRod` of :data:`FINE_NODES` nodes and the
-    task's length (``EA``, ``EI`` of :data:`EA`, :data:`EI`), seen through the task's
+    task's length (the book's stiffness, :data:`asapbook.rods.EA` and :data:`asapbook.rods.EI`), seen through the task's
     n nodes by :class:`Resampled`. Both are built with ``strict=False``: a solve
     that does not settle is recorded (``Record.plant_converged``), not raised, as in
     the benchmark.
     """
     if kind == "arap":
-        return ARAPRod(t.rest, t.rig, strict=False)
+        return plants.make_plant("arap", t.rest, t.rig, strict=False)
     if kind == "elastic":
         angle = np.pi / 2 if t.name == "table1" else 0.0
         rest = straight_rod(FINE_NODES, t.length, angle=angle)
-        fine = ElasticRod(
-            rest, Resampled.fine_constrained(t.rig, t.n, FINE_NODES), EA=EA, EI=EI, strict=False
-        )
+        fine = _fine_plant(rest, Resampled.fine_constrained(t.rig, t.n, FINE_NODES))
         return Resampled(fine, t.rig, t.n)
     raise ValueError(f"unknown plant {kind!r}: use 'arap' or 'elastic'")
 
@@ -671,14 +670,10 @@ def _suite_plant(kind: str, n: int, length: float):
     """The suite's plant and the rig the controller of ``n`` nodes holds it with."""
     rig = _suite_rig(n)
     if kind == "arap":
-        return ARAPRod(straight_rod(n, length), rig, strict=False), rig
+        return plants.make_plant("arap", straight_rod(n, length), rig, strict=False), rig
     if kind == "elastic":
-        fine = ElasticRod(
-            straight_rod(FINE_NODES, length),
-            Resampled.fine_constrained(rig, n, FINE_NODES),
-            EA=EA,
-            EI=EI,
-            strict=False,
+        fine = _fine_plant(
+            straight_rod(FINE_NODES, length), Resampled.fine_constrained(rig, n, FINE_NODES)
         )
         return Resampled(fine, rig, n), rig
     raise ValueError(f"unknown plant {kind!r}: use 'arap' or 'elastic'")
@@ -899,14 +894,6 @@ force-limited robot (``max_strain``): without it the plants give way and a ring 
 with an unstable law is stretched to many times its length."""
 
 
-def ring_rest(n: int = RING_NODES, length: float = 1.0) -> NDArray[np.float64]:
-    """A circular ring of ``n`` nodes and perimeter ``length`` [m] (node 0 on the +x axis)."""
-    phi = 2 * np.pi * np.arange(n) / n
-    # the polygon's perimeter is the length
-    radius = length / (2 * n * np.sin(np.pi / n))
-    return radius * np.c_[np.cos(phi), np.sin(phi)]
-
-
 def ring_servoed(count: int, offset: int, n: int = RING_NODES) -> list[int]:
     """One servoed node per arc between the ``count`` grippers of :meth:`asap.Rig.ring`,
     ``offset`` nodes after each gripper (counter-clockwise)."""
@@ -952,9 +939,9 @@ def ring_theory_rate(angle: ArrayLike, count: int, terms: int = 4000) -> NDArray
 
 def _ring_plant(kind: str, rest, rig: Rig):
     if kind == "arap":
-        return ARAPRod(rest, rig, strict=False)
+        return plants.make_plant("arap", rest, rig, strict=False)
     if kind == "elastic":
-        return ElasticRod(rest, rig, EA=EA, EI=EI, strict=False)
+        return plants.make_plant("elastic", rest, rig, EA=rods.EA, EI=rods.EI, strict=False)
     raise ValueError(f"unknown plant {kind!r}: use 'arap' or 'elastic'")
 
 
@@ -975,7 +962,7 @@ def ring_rates(kind: str, count: int, pose: bool, servoed: Sequence[int], n: int
     J_plant, J_model : numpy.ndarray
         The two Jacobians.
     """
-    rest = ring_rest(n)
+    rest = ring_rod(n, 1.0)
     rig = Rig.ring(n, count, pose=pose)
     plant = _ring_plant(kind, rest, rig)
     ctrl = ShapeController(rest, list(servoed), rig)
@@ -1003,7 +990,7 @@ def ring_case(case: RingCase, kind: str, n: int = RING_NODES):
     radially inwards by ``case.squeeze`` [m] (pose grippers keep their angles), along
     straight lines in 40 steps (:func:`settle`).
     """
-    rest = ring_rest(n)
+    rest = ring_rod(n, 1.0)
     rig = Rig.ring(n, case.count, pose=case.pose)
     servoed = ring_servoed(case.count, case.offset, n)
     start = rig.state(rest)

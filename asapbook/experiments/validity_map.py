@@ -36,8 +36,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from asap import plants
 from asap.control import ShapeController
-from asap.geometry import edge_strain, imperfect_rest, rod_length, straight_rod
+from asap.geometry import edge_strain, imperfect_rest, ring_rod, rod_length, straight_rod
 from asap.loop import LoopSettings, simulate
 from asap.plants import ARAPRod, ElasticRod, PlantError
 from asap.rig import Rig
@@ -50,6 +51,8 @@ from asap.validity import (
     plant_jacobian,
     slice_path,
 )
+
+from .. import rods
 
 __all__ = [
     "LENGTH",
@@ -77,8 +80,6 @@ N = 40
 """Nodes of every rod."""
 LENGTH = 1.0
 """Length of every rod [m]."""
-EA, EI = 4e5, 1.0
-"""Stretching [N] and bending [N m^2] stiffness of the elastic rod (the benchmark's)."""
 WEIGHT = 0.5
 """Weight per unit length [N/m] of the elastic rod under gravity: a 1 m cantilever sags by w L^4 / 8 EI = 6 cm."""
 #: The plants of the maps: the ARAP rod, the elastic rod, the elastic rod under its weight.
@@ -143,8 +144,7 @@ def rest_shape(setup: Setup | str) -> NDArray[np.float64]:
     """The rest shape of a set-up: a straight rod along +x, or a circle for a ring (both 1 m long)."""
     setup = SETUPS[setup] if isinstance(setup, str) else setup
     if setup.closed:
-        phi = 2 * np.pi * np.arange(N) / N
-        radial = np.c_[np.cos(phi), np.sin(phi)]
+        radial = ring_rod(N, radius=1.0)  # unit vectors to the nodes
         offset = 1e-6 * np.random.default_rng(0).standard_normal(N)  # a micrometre off the circle
         return (LENGTH / (2 * np.pi) + offset)[:, None] * radial
     return imperfect_rest(straight_rod(N, LENGTH))
@@ -157,11 +157,13 @@ def make_plant(kind: str, rest: NDArray[np.float64], rig: Rig):
     cell or a case whose path does not settle is marked invalid.
     """
     if kind == "arap":
-        return ARAPRod(rest, rig, strict=False)
+        return plants.make_plant("arap", rest, rig, strict=False)
     if kind == "elastic":
-        return ElasticRod(rest, rig, EA=EA, EI=EI, strict=False)
+        return plants.make_plant("elastic", rest, rig, EA=rods.EA, EI=rods.EI, strict=False)
     if kind == "elastic-gravity":
-        return ElasticRod(rest, rig, EA=EA, EI=EI, weight=WEIGHT, strict=False)
+        return plants.make_plant(
+            "elastic", rest, rig, EA=rods.EA, EI=rods.EI, weight=WEIGHT, strict=False
+        )
     raise ValueError(f"unknown plant {kind!r}: use one of {', '.join(PLANTS)}")
 
 

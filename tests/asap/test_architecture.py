@@ -20,7 +20,7 @@ PUBLIC_MODULES = sorted(
 
 
 def test_import_asap_does_not_import_matplotlib():
-    code = "import sys, asap, asapbook.benchmark, asapbook.experiments.table1; print('matplotlib' in sys.modules)"
+    code = "import sys, asap; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -87,6 +87,41 @@ def test_make_controller_composes_the_law_with_a_source():
         "oracle": control.Oracle,
     }
     for name, cls in kinds.items():
-        ctrl = asap.make_controller(name, rest, [4, 8], rig, plant=plant)
+        options = {"plant": plant} if name == "oracle" else {}
+        ctrl = asap.make_controller(name, rest, [4, 8], rig, **options)
         assert type(ctrl) is asap.ShapeController and type(ctrl.source) is cls
         assert isinstance(ctrl.source, control.JacobianSource)
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    from tests.import_graph import cycles
+
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_the_library_has_no_import_cycle():
+    from tests.import_graph import cycles, graph
+
+    g = graph("asap")
+    assert len(g) > 25 and "asap.plants.registry" in g["asap.plants"]
+    assert cycles(g) == []
+
+
+def test_the_library_never_imports_the_books_code():
+    from tests.import_graph import all_imports
+
+    offenders = {
+        m: sorted(t for t in targets if t.split(".")[0] == "asapbook")
+        for m, targets in all_imports("asap").items()
+    }
+    assert {m: t for m, t in offenders.items() if t} == {}
+    # and at run time: importing everything of the library loads no module of the book's code
+    code = (
+        "import sys, pkgutil, importlib, asap\n"
+        "for m in pkgutil.walk_packages(asap.__path__, 'asap.'):\n"
+        "    importlib.import_module(m.name)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'asapbook'))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -18,10 +18,17 @@ import scipy.sparse as sp
 import asap
 from asap import CONTROLLERS, Broyden, DiminishingRigidity, OnlineARAP, Oracle, make_controller
 from asap import arc_rod as rest_shape
-from asapbook.benchmark import Settings, make_plant
 
 N = 20
-SETTINGS = Settings(n=N)
+#: a nearly inextensible elastic rod (the book's stiffness); plants report a solve that does
+#: not settle instead of raising
+PLANT_OPTIONS = {"arap": {"strict": False}, "elastic": {"EA": 4e5, "EI": 1.0, "strict": False}}
+
+
+def make_plant(kind, rest, constrained):
+    return asap.plants.make_plant(kind, rest, constrained, **PLANT_OPTIONS[kind])
+
+
 S = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 # the two set-ups of the paper: position grippers at both ends (law 11), and a pose
@@ -72,7 +79,7 @@ def reachable(plant_kind: str, family: str, curvature: float = 1.0, moves: int =
     ``(rest, setup, target, deformed_plant)``."""
     setup = SETUPS[family]
     rest = rest_shape(N, 1.0, curvature)
-    plant = make_plant(plant_kind, rest, constrained(setup), SETTINGS)
+    plant = make_plant(plant_kind, rest, constrained(setup))
     start = start_state(rest, setup)
     goal = start + GOAL_MOVE[family]
     anchors = rest[setup["anchored"]]
@@ -83,21 +90,17 @@ def reachable(plant_kind: str, family: str, curvature: float = 1.0, moves: int =
 
 
 def controller(name, rest, setup, plant=None, **kw):
-    return make_controller(
-        name,
-        rest,
-        setup["servoed"],
-        gripped=setup["gripped"],
-        grippers=setup["grippers"],
-        anchored=setup["anchored"],
-        plant=plant,
-        **kw,
+    rig = asap.Rig(
+        gripped=setup["gripped"] or (), grippers=setup["grippers"] or (), anchored=setup["anchored"]
     )
+    if name == "oracle":
+        kw["plant"] = plant
+    return make_controller(name, rest, setup["servoed"], rig, **kw)
 
 
 def run(name, plant_kind, family, curvature=1.0):
     rest, setup, target, _ = reachable(plant_kind, family, curvature)
-    plant = make_plant(plant_kind, rest, constrained(setup), SETTINGS)  # a fresh plant, at rest
+    plant = make_plant(plant_kind, rest, constrained(setup))  # a fresh plant, at rest
     ctrl = controller(name, rest, setup, plant)
     rec = asap.simulate(
         ctrl,
@@ -324,7 +327,7 @@ def test_broyden_starts_from_diminishing_rigidity():
 def test_sensed_nodes():
     rest = rest_shape(N, 1.0, 0.5)
     setup = SETUPS["ends"]
-    plant = make_plant("arap", rest, constrained(setup), SETTINGS)
+    plant = make_plant("arap", rest, constrained(setup))
     ns = len(setup["servoed"])
     assert controller("dr", rest, setup).sensed_nodes == ns
     assert controller("broyden", rest, setup).sensed_nodes == ns
@@ -352,10 +355,10 @@ def test_bad_names_and_parameters_raise():
     for alpha in (0.0, -0.5, 2.5, np.nan):
         with pytest.raises(ValueError):
             controller("broyden", rest, setup, alpha=alpha)
-    wrong = make_plant("arap", rest, [0, N - 2], SETTINGS)  # not the controller's nodes
+    wrong = make_plant("arap", rest, [0, N - 2])  # not the controller's nodes
     with pytest.raises(ValueError):
         controller("oracle", rest, setup, wrong)
-    plant = make_plant("arap", rest, constrained(setup), SETTINGS)
+    plant = make_plant("arap", rest, constrained(setup))
     oracle = controller("oracle", rest, setup, plant)
     with pytest.raises(ValueError, match="observed"):
         oracle.velocity(rest[setup["servoed"]], rest[setup["servoed"]])
@@ -363,7 +366,9 @@ def test_bad_names_and_parameters_raise():
         with pytest.raises(ValueError):
             controller(name, rest, setup, gain=-1.0)
         with pytest.raises(ValueError):
-            make_controller(name, rest, [6], gripped=[0, N - 1], grippers=[(N - 2, N - 1)])
+            make_controller(
+                name, rest, [6], asap.Rig(gripped=[0, N - 1], grippers=[(N - 2, N - 1)])
+            )
     pose = controller("dr", rest, SETUPS["pose"])
     with pytest.raises(ValueError):
         pose.jacobian(np.zeros((2, 3)))  # one gripper, two poses

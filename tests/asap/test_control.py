@@ -32,7 +32,7 @@ def _run_law_11(
 ):
     rng = np.random.default_rng(seed)
     ctrl = asap.ShapeController(
-        rest, servoed, gripped=gripped, anchored=anchored, gain=gain, closed=closed
+        rest, servoed, asap.Rig(gripped=gripped, anchored=anchored, closed=closed), gain=gain
     )
     plant = asap.ASAPRod(rest, list(gripped) + list(anchored), closed=closed)
     q_g = rest[list(gripped)].copy()
@@ -94,7 +94,7 @@ def test_law_11_with_a_diagonal_gain_matrix_converges():
 def test_gripper_poses_jacobian_is_derivative_of_gripped_nodes():
     rest = _curved(10)
     grippers = [(0, 1), (9, 8)]  # the second pair is given in reverse order: g1 is node 9
-    ctrl = asap.ShapeController(rest, [5], grippers=grippers)
+    ctrl = asap.ShapeController(rest, [5], asap.Rig(grippers=grippers))
     lengths = [np.hypot(*(rest[j] - rest[i])) for i, j in grippers]
     poses = np.array([asap.gripper_pose(rest[i], rest[j]) for i, j in grippers]) + [
         [0.1, 0.0, 0.3],
@@ -118,7 +118,7 @@ def test_J_sp_is_derivative_of_the_servoed_nodes_wrt_gripper_poses():
     """J_sp = J_sg J_gp of law (13) against differences of the minimised equilibrium."""
     rest = _curved(8)
     grippers, servoed = [(0, 1), (6, 7)], [3, 4]
-    ctrl = asap.ShapeController(rest, servoed, grippers=grippers)
+    ctrl = asap.ShapeController(rest, servoed, asap.Rig(grippers=grippers))
     lengths = [np.hypot(*(rest[j] - rest[i])) for i, j in grippers]
     poses = np.array([asap.gripper_pose(rest[i], rest[j]) for i, j in grippers])
 
@@ -136,7 +136,9 @@ def test_J_sp_is_derivative_of_the_servoed_nodes_wrt_gripper_poses():
 def test_law_13_drives_a_servoed_node_to_its_target(gain):
     n = 12
     rest = _curved(n)
-    ctrl = asap.ShapeController(rest, [n // 2], grippers=[(n - 2, n - 1)], anchored=[0], gain=gain)
+    ctrl = asap.ShapeController(
+        rest, [n // 2], asap.Rig(grippers=[(n - 2, n - 1)], anchored=[0]), gain=gain
+    )
     plant = asap.ASAPRod(rest, [n - 2, n - 1, 0])
     lg = np.hypot(*(rest[n - 1] - rest[n - 2]))
     pose = asap.gripper_pose(rest[n - 2], rest[n - 1])
@@ -171,14 +173,14 @@ def test_law_13_drives_a_servoed_node_to_its_target(gain):
 
 def test_velocity_shapes_and_zero_error():
     rest = _curved(10)
-    c11 = asap.ShapeController(rest, [3, 6], gripped=[0, 5, 9])
+    c11 = asap.ShapeController(rest, [3, 6], asap.Rig(gripped=[0, 5, 9]))
     q_s = rest[[3, 6]]
     v = c11.velocity(q_s + 0.01, q_s)
     assert v.shape == (3, 2)
     np.testing.assert_array_equal(c11.velocity(q_s, q_s), np.zeros((3, 2)))
     np.testing.assert_allclose(c11.velocity((q_s + 0.01).ravel(), q_s.ravel()), v)  # flat stacking
     assert c11.jacobian() is c11.J_sg and c11.J_sg.shape == (4, 6)
-    c13 = asap.ShapeController(rest, [3, 6], grippers=[(0, 1), (8, 9)])
+    c13 = asap.ShapeController(rest, [3, 6], asap.Rig(grippers=[(0, 1), (8, 9)]))
     poses = np.array([asap.gripper_pose(rest[0], rest[1]), asap.gripper_pose(rest[8], rest[9])])
     w = c13.velocity(q_s + 0.01, q_s, gripper_poses=poses)
     assert w.shape == (2, 3)
@@ -190,12 +192,16 @@ def test_scalar_gain_equals_its_matrix(k, seed):
     rng = np.random.default_rng(seed)
     rest = _curved(10)
     q_s, q_sd = rest[[2, 7]] + 0.05 * rng.standard_normal((2, 2)), rest[[2, 7]]
-    v_scalar = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=k).velocity(q_s, q_sd)
-    v_matrix = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=k * np.eye(4)).velocity(
+    v_scalar = asap.ShapeController(rest, [2, 7], asap.Rig(gripped=[0, 9]), gain=k).velocity(
         q_s, q_sd
     )
-    v_diag = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=[k] * 4).velocity(q_s, q_sd)
-    v_unit = asap.ShapeController(rest, [2, 7], gripped=[0, 9]).velocity(q_s, q_sd)
+    v_matrix = asap.ShapeController(
+        rest, [2, 7], asap.Rig(gripped=[0, 9]), gain=k * np.eye(4)
+    ).velocity(q_s, q_sd)
+    v_diag = asap.ShapeController(rest, [2, 7], asap.Rig(gripped=[0, 9]), gain=[k] * 4).velocity(
+        q_s, q_sd
+    )
+    v_unit = asap.ShapeController(rest, [2, 7], asap.Rig(gripped=[0, 9])).velocity(q_s, q_sd)
     np.testing.assert_allclose(v_matrix, v_scalar, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(v_diag, v_scalar, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(v_scalar, k * v_unit, rtol=1e-10, atol=1e-15)
@@ -208,14 +214,16 @@ def test_matrix_gains_weight_the_velocity():
     e = 0.05 * rng.standard_normal((2, 2))
     # law (11): v = -K J^+ e with a non-uniform (symmetric positive definite) gain
     K = np.diag([1.0, 2.0, 3.0, 4.0]) + 0.3 * (np.eye(4, k=1) + np.eye(4, k=-1))
-    ctrl = asap.ShapeController(rest, [2, 7], gripped=[0, 9], gain=K)
+    ctrl = asap.ShapeController(rest, [2, 7], asap.Rig(gripped=[0, 9]), gain=K)
     J = asap.servo_jacobian(M, [0, 9], [2, 7])
     np.testing.assert_allclose(
         ctrl.velocity(rest[[2, 7]] + e, rest[[2, 7]]).ravel(), -K @ np.linalg.pinv(J) @ e.ravel()
     )
     # law (13): v = -K J_sp^+ e, K weighting translation and rotation differently
     Kp = np.diag([1.0, 1.0, 0.2])
-    ctrl13 = asap.ShapeController(rest, [4], grippers=[(8, 9)], anchored=[0], gain=[1.0, 1.0, 0.2])
+    ctrl13 = asap.ShapeController(
+        rest, [4], asap.Rig(grippers=[(8, 9)], anchored=[0]), gain=[1.0, 1.0, 0.2]
+    )
     pose = asap.gripper_pose(rest[8], rest[9])
     lg = np.hypot(*(rest[9] - rest[8]))
     J_sp = asap.servo_jacobian(M, [8, 9, 0], [4])[:, :4] @ asap.gripper_jacobian(pose[2], lg)
@@ -228,9 +236,11 @@ def test_rows_follow_servoed_and_columns_follow_gripped():
         [0.3, -0.2, 0.5, 0.1, -0.4, 0.2, 0.3, -0.1, 0.2], [1.0] * 10, 0.2, (0, 0)
     )
     servoed, gripped = [2, 5, 8], [0, 4, 10]
-    J = asap.ShapeController(rest, servoed, gripped=gripped).J_sg
+    J = asap.ShapeController(rest, servoed, asap.Rig(gripped=gripped)).J_sg
     ps, pg = [2, 0, 1], [1, 2, 0]
-    Jp = asap.ShapeController(rest, [servoed[i] for i in ps], gripped=[gripped[i] for i in pg]).J_sg
+    Jp = asap.ShapeController(
+        rest, [servoed[i] for i in ps], asap.Rig(gripped=[gripped[i] for i in pg])
+    ).J_sg
     np.testing.assert_allclose(Jp, J[dofs(ps)][:, dofs(pg)], atol=1e-12)
     assert not np.allclose(Jp, J)  # the permutation is visible
 
@@ -239,14 +249,14 @@ def test_anchored_nodes_are_held_still_but_not_commanded():
     n = 9
     rest = _curved(n)
     servoed, gripped, anchored = [2, 6], [0, n - 1], [4]
-    ctrl = asap.ShapeController(rest, servoed, gripped=gripped, anchored=anchored)
+    ctrl = asap.ShapeController(rest, servoed, asap.Rig(gripped=gripped, anchored=anchored))
     v = ctrl.velocity(rest[servoed] + 0.01, rest[servoed])
     assert v.shape == (2, 2)  # one row per gripped node; none for the anchor
     M = asap.ASAPModel(rest)
     np.testing.assert_allclose(
         ctrl.J_sg, asap.servo_jacobian(M, gripped + anchored, servoed)[:, :4], atol=1e-12
     )
-    free_ctrl = asap.ShapeController(rest, servoed, gripped=gripped)
+    free_ctrl = asap.ShapeController(rest, servoed, asap.Rig(gripped=gripped))
     assert np.abs(ctrl.J_sg - free_ctrl.J_sg).max() > 1e-2  # the anchor changes J
     # independent check: differences of the minimised equilibrium with the anchor held at rest
     held = gripped + anchored
@@ -269,11 +279,11 @@ def test_anchored_nodes_are_held_still_but_not_commanded():
 def test_ring_controller():
     rest = ring_points(12, 2.0, 0.2, 11, (1.0, 1.0))
     gripped, servoed = [0, 4, 8], [2, 10]
-    ctrl = asap.ShapeController(rest, servoed, gripped=gripped, closed=True)
+    ctrl = asap.ShapeController(rest, servoed, asap.Rig(gripped=gripped, closed=True))
     M = asap.ASAPModel(rest, closed=True)
     np.testing.assert_allclose(ctrl.J_sg, asap.servo_jacobian(M, gripped, servoed))
     # the open rod through the same nodes behaves differently (no closing triads)
-    open_ctrl = asap.ShapeController(rest, servoed, gripped=gripped)
+    open_ctrl = asap.ShapeController(rest, servoed, asap.Rig(gripped=gripped))
     assert np.abs(open_ctrl.J_sg - ctrl.J_sg).max() > 1e-3
 
 
@@ -286,7 +296,7 @@ def test_pose_feature_error_and_jacobian():
     n = 12
     rest = _curved(n)
     servoed = [5, 6]
-    ctrl = asap.ShapeController(rest, servoed, gripped=[0, n - 1], feature="pose")
+    ctrl = asap.ShapeController(rest, servoed, asap.Rig(gripped=[0, n - 1]), feature="pose")
     assert ctrl.n_features == 3
     plant = asap.ASAPRod(rest, [0, n - 1])
     q_g = rest[[0, n - 1]] + [[0.05, -0.1], [0.1, 0.2]]
@@ -314,7 +324,9 @@ def test_pose_feature_law_11_converges_to_a_reachable_pose():
     n = 12
     rest = _curved(n)
     servoed = [6, 7]
-    ctrl = asap.ShapeController(rest, servoed, gripped=[0, n - 1], anchored=[3], feature="pose")
+    ctrl = asap.ShapeController(
+        rest, servoed, asap.Rig(gripped=[0, n - 1], anchored=[3]), feature="pose"
+    )
     plant = asap.ASAPRod(rest, [0, n - 1, 3])
     q_g = rest[[0, n - 1]].copy()
     anchor = rest[[3]]
@@ -352,7 +364,7 @@ def test_lean_velocity_equals_the_pseudo_inverse_law(servoed, law, gain):
     kw = dict(gripped=[0, 13]) if law == 11 else dict(grippers=[(12, 13)], anchored=[0, 1])
     size = 4 if law == 11 else 3
     g = np.linspace(0.5, 1.5, size) if gain == "diag" else gain
-    ctrl = asap.ShapeController(rest, servoed, gain=g, **kw)
+    ctrl = asap.ShapeController(rest, servoed, asap.Rig(**kw), gain=g)
     if law == 11 or gain != "diag":
         assert ctrl._step is not None  # the set-ups the lean path is for
     rng = np.random.default_rng(len(servoed) + law)
@@ -376,7 +388,7 @@ def test_lean_velocity_rejects_what_the_checked_path_rejects():
         (dict(gripped=[0, 13]), None),
         (dict(grippers=[(12, 13)], anchored=[0, 1]), np.zeros((1, 3))),
     ):
-        ctrl = asap.ShapeController(rest, [4, 9], **kw)
+        ctrl = asap.ShapeController(rest, [4, 9], asap.Rig(**kw))
         q = rest[[4, 9]].copy()
         for bad in (np.nan, np.inf, -np.inf):
             b = q.copy()
@@ -472,7 +484,7 @@ def test_weighted_points_jacobian_is_the_derivative_of_the_points():
     at = [4.3, 8.0, 10.6]
     nodes, W = asap.rod_points(at, 16)
     gripped = [0, 15]
-    ctrl = asap.ShapeController(rest, nodes, gripped=gripped, weights=W)
+    ctrl = asap.ShapeController(rest, nodes, asap.Rig(gripped=gripped), weights=W)
     plant = asap.ASAPRod(rest, gripped)
     q_g = rest[gripped] + [[0.05, -0.02], [-0.1, 0.07]]
 
@@ -497,7 +509,7 @@ def test_law_11_servoes_points_between_nodes_at_the_exact_rate():
     at = [5.4, 9.7]
     nodes, W = asap.rod_points(at, 16)
     k, dt = 1.5, 0.1
-    ctrl = asap.ShapeController(rest, nodes, gripped=[0, 15], gain=k, weights=W)
+    ctrl = asap.ShapeController(rest, nodes, asap.Rig(gripped=[0, 15]), gain=k, weights=W)
     plant = asap.ASAPRod(rest, [0, 15])
     target = asap.points_at(rest, at) + [[0.03, -0.05], [-0.04, 0.02]]
     q_g = rest[[0, 15]].copy()
@@ -515,7 +527,9 @@ def test_law_13_servoes_points_between_nodes_on_the_arap_rod(at):
     # the ASAP Jacobian is not the ARAP one, so the error shrinks fast, then slowly
     rest = asap.straight_rod(30, 0.6, angle=np.pi / 2)
     nodes, W = asap.rod_points(at, 30)
-    ctrl = asap.ShapeController(rest, nodes, grippers=[(28, 29)], anchored=[0, 1], weights=W)
+    ctrl = asap.ShapeController(
+        rest, nodes, asap.Rig(grippers=[(28, 29)], anchored=[0, 1]), weights=W
+    )
     plant = asap.ARAPRod(rest, [0, 1, 28, 29])
     # a reachable target: the points of an equilibrium with the gripper moved and turned
     pose = asap.gripper_pose(rest[28], rest[29]) + [0.03, -0.02, 0.2]
@@ -533,7 +547,7 @@ def test_law_13_servoes_points_between_nodes_on_the_arap_rod(at):
 def test_weights_are_checked():
     rest = _curved(16)
     nodes, W = asap.rod_points([4.5, 9.5], 16)
-    kw = dict(gripped=[0, 15])
+    kw = dict(rig=asap.Rig(gripped=[0, 15]))
     with pytest.raises(ValueError, match=r"\(p, 4\) matrix"):
         asap.ShapeController(rest, nodes, weights=W[:, :3], **kw)
     with pytest.raises(ValueError, match="NaN or infinite"):

@@ -37,15 +37,15 @@ LOOP = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0], [-1, 0]], dtype=float)
 
 
 def law11():
-    return asap.ShapeController(ARC, [3], gripped=[0, N - 1])
+    return asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, N - 1]))
 
 
 def law13():
-    return asap.ShapeController(ARC, [3], grippers=[(N - 2, N - 1)], anchored=[0])
+    return asap.ShapeController(ARC, [3], asap.Rig(grippers=[(N - 2, N - 1)], anchored=[0]))
 
 
 def pose_ctrl():
-    return asap.ShapeController(ARC, [3, 4], gripped=[0, N - 1], feature="pose")
+    return asap.ShapeController(ARC, [3, 4], asap.Rig(gripped=[0, N - 1]), feature="pose")
 
 
 POSE = asap.gripper_pose(ARC[N - 2], ARC[N - 1])
@@ -57,7 +57,7 @@ CASES = {
     "rest not numeric": (lambda: asap.asap_matrix("abc"), "2D points"),
     "rest ragged": (lambda: asap.asap_matrix([[0, 0], [1]]), "2D points"),
     "controller rest with 3 columns": (
-        lambda: asap.ShapeController(np.zeros((5, 3)), [2], gripped=[0, 4]),
+        lambda: asap.ShapeController(np.zeros((5, 3)), [2], asap.Rig(gripped=[0, 4])),
         "shape",
     ),
     "plant rest with 3 columns": (lambda: asap.ASAPRod(np.zeros((5, 3)), [0, 4]), "shape"),
@@ -101,7 +101,7 @@ CASES = {
     "inf in rest": (lambda: asap.asap_matrix(INF_REST), "infinite"),
     "NaN in rest (factor)": (lambda: asap.asap_factor(NAN_REST), "NaN"),
     "NaN in rest (controller)": (
-        lambda: asap.ShapeController(NAN_REST, [3], gripped=[0, 7]),
+        lambda: asap.ShapeController(NAN_REST, [3], asap.Rig(gripped=[0, 7])),
         "NaN",
     ),
     "NaN in rest (plant)": (lambda: asap.ASAPRod(INF_REST, [0, 7]), "NaN"),
@@ -137,11 +137,13 @@ CASES = {
         "constrained_positions has complex",
     ),
     "complex gain": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=1 + 1j),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7]), gain=1 + 1j),
         "gain must be a positive",
     ),
     "masked rest": (
-        lambda: asap.ShapeController(np.ma.masked_array(ARC, mask=ARC < 0.1), [3], gripped=[0, 7]),
+        lambda: asap.ShapeController(
+            np.ma.masked_array(ARC, mask=ARC < 0.1), [3], asap.Rig(gripped=[0, 7])
+        ),
         "rest shape is a masked array",
     ),
     "masked q_s": (
@@ -169,7 +171,7 @@ CASES = {
     ),
     "triads of 2 nodes": (lambda: asap.triads(2), "at least 3 nodes"),
     "controller of 2 nodes": (
-        lambda: asap.ShapeController([[0, 0], [1, 0]], [0], gripped=[1]),
+        lambda: asap.ShapeController([[0, 0], [1, 0]], [0], asap.Rig(gripped=[1])),
         "at least 3 nodes",
     ),
     "length of 1 node": (lambda: asap.rod_length([[0, 0]]), "at least 2 nodes"),
@@ -179,7 +181,7 @@ CASES = {
     "repeated rest node (energy)": (lambda: asap.asap_energy(C, REPEATED), "same place"),
     "repeated rest node (null space)": (lambda: asap.null_space_basis(REPEATED), "same place"),
     "repeated rest node (controller)": (
-        lambda: asap.ShapeController(REPEATED, [2], gripped=[0, 7]),
+        lambda: asap.ShapeController(REPEATED, [2], asap.Rig(gripped=[0, 7])),
         "same place",
     ),
     "ring closing segment of zero length": (
@@ -195,7 +197,7 @@ CASES = {
         "same place",
     ),
     "ring closing segment (controller)": (
-        lambda: asap.ShapeController(RING_CLOSED_TWICE, [2], gripped=[0, 4], closed=True),
+        lambda: asap.ShapeController(RING_CLOSED_TWICE, [2], asap.Rig(gripped=[0, 4], closed=True)),
         "same place",
     ),
     # ---- node indices -----------------------------------------------------------
@@ -207,64 +209,70 @@ CASES = {
     "non-integer node": (lambda: asap.servo_jacobian(M, [0, 1.5], [3]), "integer"),
     "string node": (lambda: asap.servo_jacobian(M, [0, "a"], [3]), "integer"),
     "boolean node": (lambda: asap.servo_jacobian(M, [0, True], [3]), "integer"),
-    "nested node list": (lambda: asap.ShapeController(ARC, [3], gripped=[[0, 7]]), "integer"),
+    "nested node list": (
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[[0, 7]])),
+        "integer",
+    ),
     "controller node out of range": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, N]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, N])),
         "out of range",
     ),
     "controller negative anchor": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], anchored=[-2]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7], anchored=[-2])),
         "out of range",
     ),
     "controller non-integer servoed": (
-        lambda: asap.ShapeController(ARC, [2.5], gripped=[0, 7]),
+        lambda: asap.ShapeController(ARC, [2.5], asap.Rig(gripped=[0, 7])),
         "integer",
     ),
     "controller repeated servoed": (
-        lambda: asap.ShapeController(ARC, [3, 3], gripped=[0, 7]),
+        lambda: asap.ShapeController(ARC, [3, 3], asap.Rig(gripped=[0, 7])),
         "listed twice",
     ),
     "plant node out of range": (lambda: asap.ASAPRod(ARC, [0, N]), "out of range"),
     "plant repeated node": (lambda: asap.ASAPRod(ARC, [0, 0, 7]), "listed twice"),
     "plant negative node": (lambda: asap.ASAPRod(ARC, [-1, 0]), "out of range"),
     "gripper node out of range": (
-        lambda: asap.ShapeController(ARC, [3], grippers=[(N - 1, N)]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(grippers=[(N - 1, N)])),
         "out of range",
     ),
     # ---- roles ------------------------------------------------------------------
     "gripped and servoed": (lambda: asap.servo_jacobian(M, [0, 7], [7]), "also"),
     "gripped and servoed (partition)": (lambda: asap.partition(N, [0, 7], [0]), "one role"),
     "gripped and servoed (controller)": (
-        lambda: asap.ShapeController(ARC, [7], gripped=[0, 7]),
+        lambda: asap.ShapeController(ARC, [7], asap.Rig(gripped=[0, 7])),
         "also servoed",
     ),
     "anchored and gripped": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], anchored=[7]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7], anchored=[7])),
         "also gripped",
     ),
     "anchored and servoed": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], anchored=[3]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7], anchored=[3])),
         "also servoed",
     ),
     "anchored and pose-gripped": (
-        lambda: asap.ShapeController(ARC, [3], grippers=[(6, 7)], anchored=[6]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(grippers=[(6, 7)], anchored=[6])),
         "also gripped",
     ),
     "servoed and pose-gripped": (
-        lambda: asap.ShapeController(ARC, [6], grippers=[(6, 7)], anchored=[0]),
+        lambda: asap.ShapeController(ARC, [6], asap.Rig(grippers=[(6, 7)], anchored=[0])),
         "also",
     ),
     "a node in two grippers": (
-        lambda: asap.ShapeController(ARC, [3], grippers=[(5, 6), (6, 7)]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(grippers=[(5, 6), (6, 7)])),
         "node 6",
     ),
-    "no servoed node": (lambda: asap.ShapeController(ARC, [], gripped=[0, 7]), "servoed"),
-    "servoed None": (lambda: asap.ShapeController(ARC, None, gripped=[0, 7]), "servoed"),
+    "no servoed node": (lambda: asap.ShapeController(ARC, [], asap.Rig(gripped=[0, 7])), "servoed"),
+    "servoed None": (lambda: asap.ShapeController(ARC, None, asap.Rig(gripped=[0, 7])), "servoed"),
     "no servoed node (jacobian)": (lambda: asap.servo_jacobian(M, [0, 7], []), "servoed"),
     "no gripped node (jacobian)": (lambda: asap.servo_jacobian(M, [], [3]), "gripped"),
     "no constrained node (plant)": (lambda: asap.ASAPRod(ARC, []), "constrained"),
     # ---- gripping that does not pin the shape -----------------------------------
-    "one gripped node (controller)": (lambda: asap.ShapeController(ARC, [3], gripped=[0]), "pin"),
+    "one gripped node (controller)": (
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0])),
+        "pin",
+    ),
     "one gripped node (plant)": (lambda: asap.ASAPRod(ARC, [5]), "pin"),
     "one gripped node (model)": (lambda: asap.servo_jacobian(M, [0], [3]), "pin"),
     "plain matrix to servo_jacobian": (lambda: asap.servo_jacobian(A, [0, 7], [3]), "ASAPModel"),
@@ -295,82 +303,100 @@ CASES = {
         "pin",
     ),
     "two gripped nodes at one place (controller)": (
-        lambda: asap.ShapeController(LOOP, [2], gripped=[0, 4]),
+        lambda: asap.ShapeController(LOOP, [2], asap.Rig(gripped=[0, 4])),
         "pin",
     ),
     "two anchors at one place (plant)": (lambda: asap.ASAPRod(LOOP, [0, 4]), "pin"),
     "one node (pinning)": (lambda: asap.check_pinned(ARC, [3]), "pin"),
     # ---- grippers -----------------------------------------------------------
     "gripper pair not adjacent": (
-        lambda: asap.ShapeController(ARC, [3], grippers=[(5, 7)]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(grippers=[(5, 7)])),
         "adjacent",
     ),
     "gripper of three nodes": (
-        lambda: asap.ShapeController(ARC, [3], grippers=[(5, 6, 7)]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(grippers=[(5, 6, 7)])),
         "two adjacent",
     ),
     "gripper of one node twice": (
-        lambda: asap.ShapeController(ARC, [3], grippers=[(6, 6)]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(grippers=[(6, 6)])),
         "twice",
     ),
-    "gripper not a pair": (lambda: asap.ShapeController(ARC, [3], grippers=[6]), "pairs"),
-    "no gripper": (lambda: asap.ShapeController(ARC, [3], grippers=[]), "no gripper"),
+    "gripper not a pair": (lambda: asap.ShapeController(ARC, [3], asap.Rig(grippers=[6])), "pairs"),
+    "no gripper": (lambda: asap.ShapeController(ARC, [3], asap.Rig(grippers=[])), "exactly one of"),
     "both gripped and grippers": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], grippers=[(5, 6)]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7], grippers=[(5, 6)])),
         "exactly one",
     ),
-    "neither gripped nor grippers": (lambda: asap.ShapeController(ARC, [3]), "exactly one"),
+    "a node list for a rig": (
+        lambda: asap.ShapeController(ARC, [3], [0, 7]),
+        r"rig must be an asap.Rig \(e.g. asap.Rig\(gripped=\[0, 19\]\)",
+    ),
+    "neither gripped nor grippers": (lambda: asap.Rig(), "exactly one"),
     "gripped length zero": (lambda: asap.gripper_jacobian(0.3, 0.0), "length"),
     "gripped length negative": (lambda: asap.gripped_nodes_from_pose([0, 0, 0], -1.0), "length"),
     "gripped nodes at one place": (lambda: asap.gripper_pose([1, 1], [1, 1]), "same place"),
     # ---- gains ----------------------------------------------------------------
     "negative gain": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=-1.0),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7]), gain=-1.0),
         "positive",
     ),
-    "zero gain": (lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=0), "positive"),
-    "NaN gain": (lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=np.nan), "positive"),
+    "zero gain": (
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7]), gain=0),
+        "positive",
+    ),
+    "NaN gain": (
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7]), gain=np.nan),
+        "positive",
+    ),
     "gain matrix of wrong size": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=np.eye(3)),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7]), gain=np.eye(3)),
         "4x4",
     ),
     "gain diagonal of wrong size": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=[1, 2, 3]),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7]), gain=[1, 2, 3]),
         "4x4",
     ),
     "gain matrix of wrong size (law 13)": (
-        lambda: asap.ShapeController(ARC, [3], grippers=[(6, 7)], anchored=[0], gain=np.eye(4)),
+        lambda: asap.ShapeController(
+            ARC, [3], asap.Rig(grippers=[(6, 7)], anchored=[0]), gain=np.eye(4)
+        ),
         "3x3",
     ),
     "gain not positive definite": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=np.diag([1, 1, -1, 1.0])),
+        lambda: asap.ShapeController(
+            ARC, [3], asap.Rig(gripped=[0, 7]), gain=np.diag([1, 1, -1, 1.0])
+        ),
         "positive definite",
     ),
     "gain diagonal with a zero (law 13)": (
-        lambda: asap.ShapeController(ARC, [3], grippers=[(6, 7)], anchored=[0], gain=[1, 1, 0]),
+        lambda: asap.ShapeController(
+            ARC, [3], asap.Rig(grippers=[(6, 7)], anchored=[0]), gain=[1, 1, 0]
+        ),
         "positive definite",
     ),
     "gain skew part only": (
         lambda: asap.ShapeController(
-            ARC, [3], gripped=[0, 7], gain=np.eye(4, k=1) - np.eye(4, k=-1)
+            ARC, [3], asap.Rig(gripped=[0, 7]), gain=np.eye(4, k=1) - np.eye(4, k=-1)
         ),
         "positive definite",
     ),
     "NaN in gain matrix": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], gain=np.diag([1, 1, np.nan, 1.0])),
+        lambda: asap.ShapeController(
+            ARC, [3], asap.Rig(gripped=[0, 7]), gain=np.diag([1, 1, np.nan, 1.0])
+        ),
         "NaN",
     ),
     # ---- pose feature -------------------------------------------------------------
     "unknown feature": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], feature="curvature"),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7]), feature="curvature"),
         "feature",
     ),
     "pose feature of non-adjacent nodes": (
-        lambda: asap.ShapeController(ARC, [2, 4], gripped=[0, 7], feature="pose"),
+        lambda: asap.ShapeController(ARC, [2, 4], asap.Rig(gripped=[0, 7]), feature="pose"),
         "adjacent",
     ),
     "pose feature of one node": (
-        lambda: asap.ShapeController(ARC, [3], gripped=[0, 7], feature="pose"),
+        lambda: asap.ShapeController(ARC, [3], asap.Rig(gripped=[0, 7]), feature="pose"),
         "adjacent",
     ),
     "pose target of length 2": (
@@ -418,7 +444,7 @@ def test_integer_valued_floats_are_accepted_as_nodes():
 
 def test_unpinned_message_names_the_remedy():
     with pytest.raises(ValueError) as info:
-        asap.ShapeController(ARC, [3], gripped=[0])
+        asap.ShapeController(ARC, [3], asap.Rig(gripped=[0]))
     assert "anchor" in str(info.value) and "two" in str(info.value)
 
 
@@ -439,14 +465,16 @@ def test_check_pinned_rejects_bad_node_indices(nodes):
 def test_pose_gripper_across_the_seam_of_a_ring():
     phi = 2 * np.pi * np.arange(N) / N
     ring = np.stack([np.cos(phi), np.sin(phi)], axis=1)
-    ctrl = asap.ShapeController(ring, [3], grippers=[(N - 1, 0)], anchored=[5], closed=True)
+    ctrl = asap.ShapeController(
+        ring, [3], asap.Rig(grippers=[(N - 1, 0)], anchored=[5], closed=True)
+    )
     assert ctrl.gripped == [N - 1, 0]
 
 
 def test_two_grippers_sharing_a_node_are_rejected():
     rest = asap.straight_rod(10, 1.0)
     with pytest.raises(ValueError, match="held by two grippers"):
-        asap.ShapeController(rest, [3], grippers=[(5, 6), (6, 7)])
+        asap.ShapeController(rest, [3], asap.Rig(grippers=[(5, 6), (6, 7)]))
 
 
 def test_asymmetric_matrix_is_rejected():
@@ -482,7 +510,7 @@ def test_a_plants_rest_is_its_own_read_only_copy(plant):
 
 def test_a_controllers_rest_is_its_own_read_only_copy():
     r = asap.straight_rod(12, 1.0)
-    ctrl = asap.ShapeController(r, [5], gripped=[0, 11])
+    ctrl = asap.ShapeController(r, [5], asap.Rig(gripped=[0, 11]))
     v0 = ctrl.velocity(r[[5]] + 0.01, r[[5]])
     r *= 3
     np.testing.assert_array_equal(ctrl.rest, asap.straight_rod(12, 1.0))
@@ -496,7 +524,10 @@ def test_simulate_keeps_a_read_only_copy_of_the_target():
     c = asap.straight_rod(12, 1.0)
     target = c[[5]] + [[0.0, 0.02]]
     rec = asap.simulate(
-        asap.ShapeController(c, [5], gripped=[0, 11]), asap.ARAPRod(c, [0, 11]), target, steps=5
+        asap.ShapeController(c, [5], asap.Rig(gripped=[0, 11])),
+        asap.ARAPRod(c, [0, 11]),
+        target,
+        steps=5,
     )
     kept = rec.targets.copy()
     target += 5.0
@@ -523,7 +554,7 @@ def test_a_stored_measurement_is_not_the_callers_array():
 
 def _loop():
     c = asap.straight_rod(12, 1.0)
-    return c, asap.ShapeController(c, [5], gripped=[0, 11]), asap.ARAPRod(c, [0, 11])
+    return c, asap.ShapeController(c, [5], asap.Rig(gripped=[0, 11])), asap.ARAPRod(c, [0, 11])
 
 
 @pytest.mark.parametrize(
@@ -545,7 +576,7 @@ def test_simulate_refuses_a_bad_target_by_name(target, word):
 
 def test_a_pose_target_that_is_complex_or_masked_is_refused():
     c = asap.straight_rod(12, 1.0)
-    ctrl = asap.ShapeController(c, [5, 6], gripped=[0, 11], feature="pose")
+    ctrl = asap.ShapeController(c, [5, 6], asap.Rig(gripped=[0, 11]), feature="pose")
     with pytest.raises(ValueError, match="pose target has complex entries"):
         ctrl.error(c[[5, 6]], [0.5, 0.0, 1j])
     with pytest.raises(ValueError, match="pose target is a masked array"):
@@ -563,7 +594,7 @@ def test_a_pose_target_that_is_complex_or_masked_is_refused():
 def test_check_pinned_is_free_of_units_and_offset(scale, offset):
     c = scale * ARC + offset
     asap.check_pinned(c, [0, N - 1])  # two distinct nodes pin the shape at any scale
-    asap.ShapeController(c, [3], gripped=[0, N - 1])
+    asap.ShapeController(c, [3], asap.Rig(gripped=[0, N - 1]))
     asap.ARAPRod(c, [0, N - 1])
     with pytest.raises(ValueError, match="do not pin"):
         asap.check_pinned(c, [3])
@@ -588,7 +619,7 @@ def test_simulate_with_a_plant_of_another_size_says_so():
 @pytest.mark.parametrize("gain, at", [(2000.0, 2), (50.0, 28)], ids=["k dt = 100", "k dt = 2.5"])
 def test_an_unstable_loop_says_it_diverged_with_the_step_and_gain_dt(plant, gain, at):
     c = asap.straight_rod(12, 1.0)
-    ctrl = asap.ShapeController(c, [5], gripped=[0, 11], gain=gain)
+    ctrl = asap.ShapeController(c, [5], asap.Rig(gripped=[0, 11]), gain=gain)
     with pytest.raises(asap.LoopDiverged) as info:
         asap.simulate(ctrl, plant(c, [0, 11]), c[[5]] + [[0.0, 0.01]], dt=0.05, steps=400)
     msg = str(info.value)
@@ -607,11 +638,11 @@ TYPE_CASES = {
     "gripper_jacobian array": (lambda: asap.gripper_jacobian(np.array([0.1, 0.2]), 1.0), "beta"),
     "gripper_jacobian length string": (lambda: asap.gripper_jacobian(0.1, "a"), "grip_length"),
     "string gain": (
-        lambda: asap.ShapeController(C12, [5], gripped=[0, 11], gain="fast"),
+        lambda: asap.ShapeController(C12, [5], asap.Rig(gripped=[0, 11]), gain="fast"),
         "gain",
     ),
     "unknown feature": (
-        lambda: asap.ShapeController(C12, [5], gripped=[0, 11], feature="foggy"),
+        lambda: asap.ShapeController(C12, [5], asap.Rig(gripped=[0, 11]), feature="foggy"),
         "feature must be",
     ),
     "unknown controller": (
@@ -619,9 +650,9 @@ TYPE_CASES = {
         "unknown controller 'foggy'",
     ),
     "pose of coinciding servoed nodes": (
-        lambda: asap.ShapeController(C12, [5, 6], gripped=[0, 11], feature="pose").velocity(
-            [[1, 1], [1, 1]], [0, 0, 0]
-        ),
+        lambda: asap.ShapeController(
+            C12, [5, 6], asap.Rig(gripped=[0, 11]), feature="pose"
+        ).velocity([[1, 1], [1, 1]], [0, 0, 0]),
         "two servoed nodes",
     ),
     "Rig.both_ends string": (lambda: asap.Rig.both_ends("foggy"), "n \\(the number of nodes"),
@@ -631,7 +662,7 @@ TYPE_CASES = {
     "Rig.ring no gripper": (lambda: asap.Rig.ring(10, count=0), "count"),
     "Rig closed string": (lambda: asap.Rig(gripped=[0, 5], closed="no"), "closed"),
     "controller closed string": (
-        lambda: asap.ShapeController(C12, [5], gripped=[0, 11], closed="no"),
+        lambda: asap.ShapeController(C12, [5], asap.Rig(gripped=[0, 11], closed="no")),
         "closed",
     ),
     "wrap_angle string": (lambda: asap.wrap_angle("a"), "angles to wrap"),
@@ -651,7 +682,9 @@ TYPE_CASES = {
         "grip_length",
     ),
     "simulate a string plant": (
-        lambda: asap.simulate(asap.ShapeController(C12, [5], gripped=[0, 11]), "rod", C12[[5]]),
+        lambda: asap.simulate(
+            asap.ShapeController(C12, [5], asap.Rig(gripped=[0, 11])), "rod", C12[[5]]
+        ),
         "plant must be a simulated rod",
     ),
     "simulate a string controller": (
@@ -660,7 +693,7 @@ TYPE_CASES = {
     ),
     "simulate settings a dict": (
         lambda: asap.simulate(
-            asap.ShapeController(C12, [5], gripped=[0, 11]),
+            asap.ShapeController(C12, [5], asap.Rig(gripped=[0, 11])),
             asap.ARAPRod(C12, [0, 11]),
             C12[[5]],
             {},

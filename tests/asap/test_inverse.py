@@ -100,7 +100,7 @@ def test_controller_speed_limit_keeps_the_direction():
 def test_the_gain_is_a_read_only_copy():
     rest = asap.arc_rod(12, 1.0, 1.0)
     G = np.diag([1.0, 2.0, 3.0])
-    ctrl = asap.ShapeController(rest, [5], grippers=[(10, 11)], anchored=[0, 1], gain=G)
+    ctrl = asap.ShapeController(rest, [5], asap.Rig(grippers=[(10, 11)], anchored=[0, 1]), gain=G)
     poses = ctrl.rig.state(rest)
     q = rest[[5]]
     v0 = ctrl.velocity(q, q + 0.01, poses)

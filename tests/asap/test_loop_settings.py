@@ -51,7 +51,7 @@ def test_bad_values_name_the_setting(field, value, message):
     with pytest.raises(ValueError, match=message):  # the same check through simulate
         rest = asap.straight_rod(8, 1.0)
         asap.simulate(
-            asap.ShapeController(rest, [4], gripped=[0, 7]),
+            asap.ShapeController(rest, [4], asap.Rig(gripped=[0, 7])),
             asap.ARAPRod(rest, [0, 7]),
             rest[[4]],
             **{field: value},

@@ -36,7 +36,7 @@ def run(servoed, target, steps=40, dt=0.1, start=None):
     plant = asap.ASAPRod(rest, GRIPPED)
     if start is not None:
         plant.shape = np.array(start, dtype=float)
-    ctrl = asap.ShapeController(rest, servoed, gripped=GRIPPED, gain=1.0)
+    ctrl = asap.ShapeController(rest, servoed, asap.Rig(gripped=GRIPPED), gain=1.0)
     return asap.simulate(ctrl, plant, target, dt=dt, steps=steps, tol=1e-6)
 
 
@@ -54,7 +54,7 @@ def pose_record():
     pair, anchored, servoed = (N - 2, N - 1), [0, 1], [5, 6]
     plant = asap.ASAPRod(rest, [N - 2, N - 1] + anchored)
     ctrl = asap.ShapeController(
-        rest, servoed, grippers=[pair], anchored=anchored, feature="pose", gain=1.0
+        rest, servoed, asap.Rig(grippers=[pair], anchored=anchored), feature="pose", gain=1.0
     )
     return asap.simulate(ctrl, plant, [0.5, 0.05, 0.2], dt=0.1, steps=15, tol=1e-9)
 

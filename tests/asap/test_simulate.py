@@ -39,7 +39,7 @@ def test_law_11_on_the_asap_plant_decays_geometrically(gain):
     n, dt, tol = 24, 0.05, 1e-6
     c = straight(n)
     gripped, servoed = [0, n - 1], [7, 16]  # fully actuated: J_sg is 4 x 4 and invertible
-    ctrl = asap.ShapeController(c, servoed, gripped=gripped, gain=gain)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(gripped=gripped), gain=gain)
     target = c[servoed] + [[0.05, 0.12], [-0.04, 0.1]]
     rec = asap.simulate(ctrl, asap.ASAPRod(c, gripped), target, dt=dt, steps=1000, tol=tol)
     assert rec.converged and rec.residual <= tol
@@ -63,7 +63,7 @@ def test_law_11_on_the_arap_rod_reaches_a_reachable_target(seed):
     rng = np.random.default_rng(seed)
     moved = c[gripped] + rng.uniform(-0.08, 0.08, (2, 2)) + [[0.0, 0.0], [-0.06, 0.0]]
     target, q_goal = reachable_target(c, gripped, moved, servoed)
-    ctrl = asap.ShapeController(c, servoed, gripped=gripped)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(gripped=gripped))
     rec = asap.simulate(ctrl, asap.ARAPRod(c, gripped), target, dt=0.1, steps=300, tol=1e-4)
     assert rec.point_errors()[-1].max() < 1e-3  # below 1 mm, eq. (17)
     assert rec.plant_converged.all()
@@ -79,7 +79,7 @@ def test_law_11_with_anchored_nodes_on_the_arap_rod():
     rng = np.random.default_rng(4)
     moved = c[[n - 1]] + rng.uniform(-0.06, 0.06, (1, 2)) + [[-0.05, 0.0]]
     target, _ = reachable_target(c, gripped + anchored, np.vstack([moved, c[anchored]]), servoed)
-    ctrl = asap.ShapeController(c, servoed, gripped=gripped, anchored=anchored)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(gripped=gripped, anchored=anchored))
     plant = asap.ARAPRod(c, anchored + gripped)  # any order of the same nodes
     rec = asap.simulate(ctrl, plant, target, dt=0.1, steps=300, tol=1e-4)
     assert rec.converged
@@ -99,7 +99,7 @@ def test_law_13_pose_feature_with_anchored_nodes_converges(seed):
     c = straight(n)
     anchored, pair, servoed = [0, 1], (n - 2, n - 1), [n // 2, n // 2 + 1]
     ctrl = asap.ShapeController(
-        c, servoed, grippers=[pair], anchored=anchored, feature="pose", gain=2.0
+        c, servoed, asap.Rig(grippers=[pair], anchored=anchored), feature="pose", gain=2.0
     )
     rng = np.random.default_rng(seed)
     pose = asap.gripper_pose(c[n - 2], c[n - 1]) + rng.uniform(-1, 1, 3) * [0.05, 0.1, 0.3]
@@ -137,7 +137,7 @@ def test_law_13_two_pose_grippers_position_feature():
     n = 26
     c = straight(n)
     pairs, servoed = [(0, 1), (n - 2, n - 1)], [8, 17]  # 6 gripper dofs, 4 features
-    ctrl = asap.ShapeController(c, servoed, grippers=pairs)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(grippers=pairs))
     rng = np.random.default_rng(8)
     poses = [
         asap.gripper_pose(c[i], c[j]) + rng.uniform(-1, 1, 3) * [0.04, 0.06, 0.25] for i, j in pairs
@@ -169,7 +169,7 @@ def test_unreachable_target_ends_bounded():
     gripped, servoed = [0, n - 1], [6, 13]
     # the servoed points are 7/19 of the rod apart at rest; ask for 2 m
     target = np.array([[-0.5, 0.1], [1.5, 0.1]])
-    ctrl = asap.ShapeController(c, servoed, gripped=gripped)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(gripped=gripped))
     vmax, strain = 0.1, 0.01
     rec = asap.simulate(
         ctrl,
@@ -213,7 +213,7 @@ def test_record_is_consistent_and_point_errors_are_eq_17():
     n, dt = 22, 0.05
     c = straight(n)
     gripped, servoed = [0, n - 1], [5, 11, 16]  # under-actuated: 6 features, 4 gripper dofs
-    ctrl = asap.ShapeController(c, servoed, gripped=gripped)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(gripped=gripped))
     target = c[servoed] + [[0.02, 0.08], [0.0, 0.1], [-0.02, 0.07]]
     rec = asap.simulate(
         ctrl, asap.ARAPRod(c, gripped), target, dt=dt, steps=60, tol=1e-9, max_speed=0.5
@@ -255,7 +255,7 @@ def test_initial_shape():
     n = 20
     c = straight(n)
     gripped, servoed = [0, n - 1], [6, 13]
-    ctrl = asap.ShapeController(c, servoed, gripped=gripped)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(gripped=gripped))
     # start from a bent equilibrium somewhere else on the table
     start = c[gripped] + [[0.3, 0.2], [0.1, 0.45]]
     initial = asap.ARAPRod(c, gripped).equilibrium(start)
@@ -279,7 +279,7 @@ def test_initial_shape_on_the_other_buckling_branch_is_kept():
     buckled = asap.ARAPRod(c, gripped).equilibrium([[0.1, 0.0], [0.9, 0.0]])
     mirrored = buckled * [1.0, -1.0]  # the other buckle: an equilibrium as well
     assert np.abs(asap.arap_gradient(mirrored, c)[1:-1]).max() < 1e-10
-    ctrl = asap.ShapeController(c, servoed, gripped=gripped)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(gripped=gripped))
     rec = asap.simulate(
         ctrl, asap.ARAPRod(c, gripped), mirrored[servoed], steps=3, initial=mirrored
     )
@@ -290,7 +290,7 @@ def test_initial_shape_on_the_other_buckling_branch_is_kept():
 def test_runs_without_a_control_step(case):
     n = 12
     c = straight(n)
-    ctrl = asap.ShapeController(c, [4, 7], gripped=[0, n - 1])
+    ctrl = asap.ShapeController(c, [4, 7], asap.Rig(gripped=[0, n - 1]))
     target = c[[4, 7]] + (0.1 if case == "steps=0" else 0.0)
     rec = asap.simulate(
         ctrl, asap.ARAPRod(c, [0, n - 1]), target, steps=0 if case == "steps=0" else 10
@@ -301,7 +301,7 @@ def test_runs_without_a_control_step(case):
     assert rec.converged == (case != "steps=0")
     assert rec.grippers.shape == (1, 2, 2) and rec.errors.shape == (1, 4)
     # law (13): the velocity rows are [v_x, v_y, omega], one per gripper
-    ctrl = asap.ShapeController(c, [5], grippers=[(0, 1), (n - 2, n - 1)])
+    ctrl = asap.ShapeController(c, [5], asap.Rig(grippers=[(0, 1), (n - 2, n - 1)]))
     rec = asap.simulate(ctrl, asap.ARAPRod(c, [0, 1, n - 2, n - 1]), c[[5]], steps=10)
     assert rec.converged and rec.steps == 0
     assert rec.velocities.shape == (0, 2, 3) and rec.grippers.shape == (1, 2, 3)
@@ -315,7 +315,7 @@ def test_runs_without_a_control_step(case):
 def test_mismatched_constrained_nodes_raise():
     n = 12
     c = straight(n)
-    ctrl = asap.ShapeController(c, [5], gripped=[n - 1], anchored=[0, 1])
+    ctrl = asap.ShapeController(c, [5], asap.Rig(gripped=[n - 1], anchored=[0, 1]))
     target = c[[5]] + 0.01
     for constrained in ([0, n - 1], [0, 1, n - 2, n - 1], [0, 2, n - 1]):
         with pytest.raises(ValueError, match="same nodes"):
@@ -327,7 +327,7 @@ def test_mismatched_constrained_nodes_raise():
 def test_bad_run_parameters_raise():
     n = 12
     c = straight(n)
-    ctrl = asap.ShapeController(c, [5], gripped=[0, n - 1])
+    ctrl = asap.ShapeController(c, [5], asap.Rig(gripped=[0, n - 1]))
     plant = asap.ARAPRod(c, [0, n - 1])
     target = c[[5]] + 0.01
     bad = [
@@ -361,7 +361,7 @@ def test_ring_on_the_asap_plant_decays_geometrically():
     n, dt, tol = 20, 0.1, 1e-6
     c = ring_points(n, 0.3, 0.1, 5, (0.0, 0.0))
     gripped, servoed = [0, n // 2], [n // 4, (3 * n) // 4]
-    ctrl = asap.ShapeController(c, servoed, gripped=gripped, closed=True)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(gripped=gripped, closed=True))
     target = c[servoed] + [[0.03, -0.02], [-0.01, 0.04]]
     rec = asap.simulate(
         ctrl, asap.ASAPRod(c, gripped, closed=True), target, dt=dt, steps=500, tol=tol
@@ -375,7 +375,7 @@ def test_ring_plant_with_ring_controller():
     n = 24
     c = ring_points(n, 0.3, 0.1, 5, (0.0, 0.0))
     pairs, servoed = [(0, 1), (n // 2, n // 2 + 1)], [n // 4]
-    ctrl = asap.ShapeController(c, servoed, grippers=pairs, closed=True)
+    ctrl = asap.ShapeController(c, servoed, asap.Rig(grippers=pairs, closed=True))
     rng = np.random.default_rng(2)
     poses = [
         asap.gripper_pose(c[i], c[j]) + rng.uniform(-1, 1, 3) * [0.03, 0.03, 0.2] for i, j in pairs

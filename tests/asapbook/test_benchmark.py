@@ -70,19 +70,20 @@ def test_the_constants_agree_with_each_other():
 
 
 def test_every_controller_tunes_its_gain_first_from_the_library_defaults():
-    defaults = {
-        name: p.default
-        for name, p in inspect.signature(asap.make_controller).parameters.items()
-        if p.default is not inspect.Parameter.empty
-    }
+    # the library's defaults: the law's (the gain) and each Jacobian source's own options
+    defaults: dict[str, set] = {}
+    for cls in (asap.ShapeController, *asap.control.registry.SOURCES.values()):
+        for name, p in inspect.signature(cls.__init__).parameters.items():
+            if p.default is not inspect.Parameter.empty:
+                defaults.setdefault(name, set()).add(p.default)
     for c, grid in B.GRIDS.items():
         assert next(iter(grid)) == "gain", c
         for name, values in grid.items():
             assert name in B.DEFAULTS and len(values) >= 2, (c, name)
             assert list(values) == sorted(set(values)), (c, name)
-    # DEFAULTS are where the tuning starts: the defaults of asap.make_controller
+    # DEFAULTS are where the tuning starts: the defaults of the classes asap.make_controller builds
     for name, value in B.DEFAULTS.items():
-        assert defaults[name] == value, name
+        assert defaults[name] == {value}, name
 
 
 def test_settings_round_trip_and_refuse_a_bad_dict():

@@ -552,7 +552,7 @@ def test_a_stored_run_survives_json_and_reruns_the_same():
 
 def load_script():
     spec = importlib.util.spec_from_file_location(
-        "check_reproducibility", ROOT / "benchmarks" / "check_reproducibility.py"
+        "check_reproducibility", ROOT / "scripts" / "check_reproducibility.py"
     )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -127,7 +127,7 @@ def test_resampled_refuses_what_it_cannot_map():
         C.Resampled(asap.ARAPRod(asap.straight_rod(19, 1.0), [0, 17]), rig, 7)
     ring = asap.Rig.ring(12, 2)
     with pytest.raises(ValueError, match="open rods"):
-        C.Resampled(asap.ARAPRod(C.ring_rest(12), ring), ring, 12)
+        C.Resampled(asap.ARAPRod(asap.ring_rod(12, 1.0), ring), ring, 12)
 
 
 # ------------------------------------------------------------------- the swept tasks
@@ -197,7 +197,7 @@ def test_suite_is_seeded_and_valid():
 
 
 def test_ring_rest_and_servoed():
-    rest = C.ring_rest(60, 1.0)
+    rest = asap.ring_rod(60, 1.0)
     assert asap.rod_length(rest, closed=True) == pytest.approx(1.0)
     assert C.ring_servoed(2, 15, 60) == [15, 45]
     assert C.ring_servoed(3, 8, 60) == [8, 28, 48]
@@ -214,7 +214,7 @@ def test_ring_theory_rate():
 
 
 def test_asap_ring_held_at_two_points_only_moves_as_a_similarity():
-    rest = C.ring_rest(20)
+    rest = asap.ring_rod(20, 1.0)
     rig = asap.Rig.ring(20, 2)
     plant = asap.ASAPRod(rest, rig)
     g = rest[[0, 10]] + [[0.03, 0.01], [-0.02, 0.04]]
@@ -231,7 +231,7 @@ def test_two_position_grippers_on_a_ring_have_one_rate_off_one():
     # the rotation are exact (rates 1); the fourth rate is the plant's relative change of the
     # servoed points' distance per relative change of the grippers' distance
     n = 40
-    rest = C.ring_rest(n)
+    rest = asap.ring_rod(n, 1.0)
     servoed = [7, 23]
     rates = C.ring_rates("arap", 2, False, servoed, n)[0]
     assert np.abs(rates.imag).max() < 1e-9

@@ -146,7 +146,7 @@ def test_keyword_arguments_reach_to_jshtml():
 
 def test_an_animation_of_a_run_plays_offline():
     rest = asap.straight_rod(8, 1.0)
-    ctrl = asap.ShapeController(rest, [3], gripped=[0, 7])
+    ctrl = asap.ShapeController(rest, [3], asap.Rig(gripped=[0, 7]))
     plant = asap.ARAPRod(rest, [0, 7])
     rec = asap.simulate(ctrl, plant, rest[[3]] + [0.0, 0.05], steps=5)
     a = plots.animate(rec, frames=3)
