@@ -48,8 +48,8 @@ parts:
           - file: book/api/control
           - file: book/api/plants
           - file: book/api/loop
+          - file: book/api/analysis
+          - file: book/api/plots
+          - file: book/api/bookcode
           - file: book/api/benchmark
           - file: book/api/experiments
-          - file: book/api/analysis
-          - file: book/api/report
-          - file: book/api/plots

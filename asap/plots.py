@@ -1,4 +1,5 @@
-"""Figures shared by the book's chapters: the paper's Fig. 3 (Sect. V-A) and Figs 5-10 (Sect. V-B).
+"""Figures of a rod and of a run: shapes, errors, gripper velocities and an animation, in
+the style of the paper's Fig. 3 (Sect. V-A) and Figs 5-10 (Sect. V-B).
 
 Every function draws on matplotlib axes it is given (or makes its own
 figure) and returns them, so a chapter can restyle the result. The

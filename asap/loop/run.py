@@ -161,30 +161,8 @@ def simulate(
     >>> rec.converged
     True
     """
-    if settings is None:
-        settings = LoopSettings()
-    elif not isinstance(settings, LoopSettings):
-        raise ValueError(f"settings must be an asap.LoopSettings, got {type(settings).__name__}")
-    if overrides:
-        settings = settings.replace(**overrides)
-    for attr in ("rig", "rest", "servoed", "error", "velocity", "observe"):
-        if not hasattr(controller, attr):
-            raise ValueError(
-                "controller must be a shape controller (asap.ShapeController or "
-                f"asap.make_controller), got {type(controller).__name__}: it has no {attr!r}"
-            )
-    for attr in ("n", "constrained", "shape", "equilibrium", "scales", "length"):
-        if not hasattr(plant, attr):
-            raise ValueError(
-                "plant must be a simulated rod (asap.ASAPRod, ARAPRod, ElasticRod, ...), got "
-                f"{type(plant).__name__}: it has no {attr!r}"
-            )
+    settings = _check_parts(controller, plant, settings, overrides)
     rig: Rig = controller.rig
-    if len(controller.rest) != plant.n:
-        raise ValueError(
-            f"the controller is built for a rod of {len(controller.rest)} nodes but the plant "
-            f"has {plant.n}: build both from the same rest shape"
-        )
     perm = rig.order_for(plant.constrained)
     # a read-only copy (the caller may change theirs), checked once against the feature
     tgt = as_array(target, "target")
@@ -208,93 +186,46 @@ def simulate(
     limit = (
         np.inf if settings.max_strain is None else (1.0 + settings.max_strain) * plant.rest_length()
     )
-    start = state[:, :2].copy()
-    e0 = float(np.linalg.norm(controller.error(q[servoed], tgt)))
-    far = DIVERGED * (float(rod_length(controller.rest, rig.closed)) + e0)
+    guard = _Guard(controller, state, controller.error(q[servoed], tgt), dt)
 
     def place(st):
         placed = rig.place(st, anchors, lengths)
         return placed if perm is None else placed[perm]
 
-    shapes, errors, vels, states, smin, smax, length, pc = (
-        [q],
-        [],
-        [],
-        [state.copy()],
-        [],
-        [],
-        [],
-        [],
-    )
-    ctime: list[float] = []
-    cond: list[float] = []
-    s = plant.scales()
-    smin.append(s.min())
-    smax.append(s.max())
-    length.append(plant.length())
+    rec = _Recorder(q, state, plant)
     converged = blocked = False
     for _ in range(steps + 1):
         e = controller.error(q[servoed], tgt)
-        errors.append(e)
+        rec.errors.append(e)
         if np.linalg.norm(e) <= tol:
             converged = True
             break
-        if len(vels) == steps:
+        if len(rec.vels) == steps:
             break
-        seen = sensor.shape(shapes)
+        seen = sensor.shape(rec.shapes)
         t0 = time.perf_counter()
-        controller.observe(seen, sensor.state(states))
+        controller.observe(seen, sensor.state(rec.states))
         v = controller.velocity(seen[servoed], tgt, state if pose_law else None)
-        ctime.append(time.perf_counter() - t0)
-        cond.append(float(getattr(controller, "last_condition", np.nan)))
+        elapsed = time.perf_counter() - t0
+        condition = float(getattr(controller, "last_condition", np.nan))
         v = limit_command(v, settings.max_speed, settings.max_rate)
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(state + dt * v))):
-            raise _diverged(
-                controller, len(vels), "the command or the gripper state is no longer finite", e, dt
-            )
-        moved_by = float(np.hypot(*(state[:, :2] + dt * v[:, :2] - start).T).max())
-        if moved_by > far:
-            raise _diverged(
-                controller,
-                len(vels),
-                f"a gripper was commanded {moved_by:.3g} m from where it started, more than "
-                f"{DIVERGED:g} times the rod's length plus the initial error ({far:.3g} m)",
-                e,
-                dt,
-            )
+        guard.check(state, v, e, len(rec.vels))
         q_prev = q
         if settings.max_strain is None:
             q = plant.equilibrium(place(state + dt * v))
         else:
-            moved = limit_strain(plant, place, state, v, dt, q_prev, limit, length[-1])
+            moved = limit_strain(plant, place, state, v, dt, q_prev, limit, rec.length[-1])
             if moved is None:
                 # no part of the commanded motion keeps the rod within the strain limit:
                 # the force-limited robot stops here
                 q = q_prev
-                ctime.pop()
-                cond.pop()
                 blocked = True
                 break
             q, v = moved
         state = state + dt * v
-        pc.append(bool(getattr(plant, "converged", True)))
-        s = plant.scales()
-        shapes.append(q)
-        vels.append(v)
-        states.append(state.copy())
-        smin.append(s.min())
-        smax.append(s.max())
-        length.append(plant.length())
-    K = len(vels)
-    return Record(
-        t=dt * np.arange(K + 1),
-        shapes=np.array(shapes),
-        errors=np.array(errors),
-        velocities=np.array(vels).reshape(K, rig.n_grippers, rig.gripper_dof),
-        grippers=np.array(states),
-        s_min=np.array(smin),
-        s_max=np.array(smax),
-        length=np.array(length),
+        rec.step(q, v, state, plant, elapsed, condition)
+    return rec.record(
+        dt,
         targets=tgt,
         converged=converged,
         rig=rig,
@@ -302,8 +233,108 @@ def simulate(
         settings=settings,
         feature=controller.feature,
         weights=controller.weights,
-        plant_converged=np.array(pc, dtype=bool),
-        compute_time=np.array(ctime),
-        condition=np.array(cond),
         blocked=blocked,
     )
+
+
+def _check_parts(controller, plant, settings, overrides) -> LoopSettings:
+    """The loop's settings, once the controller and the plant are seen to fit together."""
+    if settings is None:
+        settings = LoopSettings()
+    elif not isinstance(settings, LoopSettings):
+        raise ValueError(f"settings must be an asap.LoopSettings, got {type(settings).__name__}")
+    if overrides:
+        settings = settings.replace(**overrides)
+    for attr in ("rig", "rest", "servoed", "error", "velocity", "observe"):
+        if not hasattr(controller, attr):
+            raise ValueError(
+                "controller must be a shape controller (asap.ShapeController or "
+                f"asap.make_controller), got {type(controller).__name__}: it has no {attr!r}"
+            )
+    for attr in ("n", "constrained", "shape", "equilibrium", "scales", "length"):
+        if not hasattr(plant, attr):
+            raise ValueError(
+                "plant must be a simulated rod (asap.ASAPRod, ARAPRod, ElasticRod, ...), got "
+                f"{type(plant).__name__}: it has no {attr!r}"
+            )
+    if len(controller.rest) != plant.n:
+        raise ValueError(
+            f"the controller is built for a rod of {len(controller.rest)} nodes but the plant "
+            f"has {plant.n}: build both from the same rest shape"
+        )
+    return settings
+
+
+class _Guard:
+    """Stops a run that diverges: a non-finite command or state, or grippers sent too far."""
+
+    def __init__(self, controller, state: NDArray[np.float64], e0, dt: float) -> None:
+        self.controller, self.dt = controller, dt
+        self.start = state[:, :2].copy()
+        rod = float(rod_length(controller.rest, controller.rig.closed))
+        #: farther than this from the start [m], a gripper has run away
+        self.far = DIVERGED * (rod + float(np.linalg.norm(e0)))
+
+    def check(self, state, v, e, step: int) -> None:
+        dt = self.dt
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(state + dt * v))):
+            raise _diverged(
+                self.controller, step, "the command or the gripper state is no longer finite", e, dt
+            )
+        moved_by = float(np.hypot(*(state[:, :2] + dt * v[:, :2] - self.start).T).max())
+        if moved_by > self.far:
+            raise _diverged(
+                self.controller,
+                step,
+                f"a gripper was commanded {moved_by:.3g} m from where it started, more than "
+                f"{DIVERGED:g} times the rod's length plus the initial error ({self.far:.3g} m)",
+                e,
+                dt,
+            )
+
+
+class _Recorder:
+    """What a run records, step by step: the shapes, gripper states and commands, the triad
+    scales and the rod's length, and what the controller and the plant report."""
+
+    def __init__(self, q: NDArray[np.float64], state: NDArray[np.float64], plant) -> None:
+        self.shapes = [q]
+        self.states = [state.copy()]
+        self.errors: list[NDArray[np.float64]] = []
+        self.vels: list[NDArray[np.float64]] = []
+        self.plant_converged: list[bool] = []
+        self.compute_time: list[float] = []
+        self.condition: list[float] = []
+        s = plant.scales()
+        self.s_min, self.s_max, self.length = [s.min()], [s.max()], [plant.length()]
+
+    def step(self, q, v, state, plant, elapsed: float, condition: float) -> None:
+        """One control step taken: the command ``v`` moved the grippers to ``state``."""
+        self.compute_time.append(elapsed)
+        self.condition.append(condition)
+        self.plant_converged.append(bool(getattr(plant, "converged", True)))
+        s = plant.scales()
+        self.shapes.append(q)
+        self.vels.append(v)
+        self.states.append(state.copy())
+        self.s_min.append(s.min())
+        self.s_max.append(s.max())
+        self.length.append(plant.length())
+
+    def record(self, dt: float, *, rig: Rig, **fields: Any) -> Record:
+        K = len(self.vels)
+        return Record(
+            t=dt * np.arange(K + 1),
+            shapes=np.array(self.shapes),
+            errors=np.array(self.errors),
+            velocities=np.array(self.vels).reshape(K, rig.n_grippers, rig.gripper_dof),
+            grippers=np.array(self.states),
+            s_min=np.array(self.s_min),
+            s_max=np.array(self.s_max),
+            length=np.array(self.length),
+            rig=rig,
+            plant_converged=np.array(self.plant_converged, dtype=bool),
+            compute_time=np.array(self.compute_time),
+            condition=np.array(self.condition),
+            **fields,
+        )

@@ -324,14 +324,76 @@ def newton_minimise(
     -------
     NewtonResult
     """
-    total, escaped, left = 0, False, escapes
-    scale = 0.0  # largest diagonal entry of the last Hessian assembled
+    if not free.size:
+        return NewtonResult(x, 0, True, False, 0.0, tol)
+    newton = _Newton(
+        free, energy_grad, hessian, assembler, tol, max_iter, step_scale, curvature_scale
+    )
+    left = escapes
+    E, noise, g, aux = energy_grad(x) if start is None else start
+    while True:  # one Newton phase per escape
+        ph = newton.phase(x, E, noise, g, aux)
+        x, E, noise, g, aux = ph.x, ph.E, ph.noise, ph.g, ph.aux
+        if not ph.converged:
+            return NewtonResult(x, newton.total, False, newton.escaped, ph.gn, ph.limit)
+        if ph.last_exact and ph.last_step <= 1e-3 * step_scale:
+            break  # a short full step of the exact, positive definite Hessian: a minimum
+        H = hessian(aux, False)
+        try:  # a stable equilibrium has a positive definite Hessian
+            assembler.factor(H)
+            break
+        except la.LinAlgError:
+            pass
+        if not left:
+            break
+        out = newton.along_mode(x, H, E, g, ph.limit)
+        if out is None:
+            break
+        x, (E, noise, g, aux) = out
+        left, newton.escaped = left - 1, True
+    return NewtonResult(x, newton.total, True, newton.escaped, ph.gn, ph.limit)
 
-    def along_mode(H, E, g, limit, newton_gain=None):
+
+class _Phase(NamedTuple):
+    """Where one Newton phase of :func:`newton_minimise` ended."""
+
+    converged: bool
+    x: np.ndarray
+    E: float
+    noise: float
+    g: np.ndarray
+    aux: object
+    gn: float  # max |g_free| there
+    limit: float  # the gradient tolerance it was held to
+    last_exact: bool  # the last step was a full step of the exact Hessian
+    last_step: float  # max |step| of the last step
+
+
+class _Newton:
+    """The parts of :func:`newton_minimise`: a Newton step, its line search, a step along
+    negative curvature, and one phase of Newton steps between two saddle escapes.
+
+    It counts the iterations of all phases (``total``), keeps the largest diagonal entry
+    of the last Hessian assembled (``scale``, the round-off floor of the gradient) and
+    whether an escape was taken (``escaped``).
+    """
+
+    def __init__(
+        self, free, energy_grad, hessian, assembler, tol, max_iter, step_scale, curvature_scale
+    ) -> None:
+        self.free, self.energy_grad, self.hessian, self.assembler = (
+            free, energy_grad, hessian, assembler
+        )  # fmt: skip
+        self.tol, self.max_iter = tol, max_iter
+        self.step_scale, self.curvature_scale = step_scale, curvature_scale
+        self.total, self.scale, self.escaped = 0, 0.0, False
+
+    def along_mode(self, x, H, E, g, limit, newton_gain=None):
         """A point of lower energy along the lowest eigenvector of H (negative curvature),
         by up to ``step_scale``; None if there is none, or if the quadratic model along it
         promises no more than ``newton_gain``. Returns ``(x, energy_grad(x))``."""
-        mode = assembler.negative_mode(H, -1e-9 * curvature_scale)
+        free, step_scale = self.free, self.step_scale
+        mode = self.assembler.negative_mode(H, -1e-9 * self.curvature_scale)
         if mode is None:
             return None
         lam, v = mode
@@ -345,96 +407,88 @@ def newton_minimise(
         for t in step_scale * 0.5 ** np.arange(30):
             xt = x.copy()
             xt[free] += t * v
-            out = energy_grad(xt)
+            out = self.energy_grad(xt)
             if out[0] < E:
                 return xt, out
         return None
 
-    E, noise, g, aux = energy_grad(x) if start is None else start
-    while True:  # one Newton phase per escape
+    def direction(self, H, aux, gf):
+        """The Newton step of the exact Hessian H if it is positive definite, else of the
+        clamped one, else the steepest descent; and whether the exact Hessian gave it."""
+        exact, cf = False, None
+        try:
+            cf, exact = self.assembler.factor(H), True
+        except la.LinAlgError:
+            try:
+                cf = self.assembler.factor(self.hessian(aux, True))
+            except la.LinAlgError:
+                pass
+        step = -gf if cf is None else -self.assembler.solve_factored(cf, gf)
+        return step, exact
+
+    def line_search(self, x, step, slope: float, full: bool, ref: float):
+        """Non-monotone Armijo backtracking along ``step``: ``(t, x_t, energy_grad(x_t))``, or
+        None if no step of at least 1e-10 of it is accepted."""
+        t = 1.0
+        while t >= 1e-10:
+            xt = x.copy()
+            xt[self.free] += t * step
+            out = self.energy_grad(xt)
+            if np.isfinite(out[0]) and (full or out[0] <= ref + 1e-4 * t * slope):
+                return t, xt, out
+            t *= 0.5
+        return None
+
+    def phase(self, x, E, noise, g, aux) -> _Phase:
+        """Newton steps from ``x`` until converged, out of iterations or the line search
+        fails; unconverged, the result is the iterate of lowest energy."""
+        free, tol, max_iter = self.free, self.tol, self.max_iter
         recent = [E]  # energies of the last MEMORY iterates (non-monotone line search)
         it = 0
         last_exact, last_step = False, np.inf
         best: tuple | None = None
-        converged = False
         gain = np.inf  # energy decrease of the last step
         while True:
             gf = g[free]
-            if not gf.size:
-                return NewtonResult(x, total, True, escaped, 0.0, tol)
             gn = float(np.abs(gf).max())
             reach = max(float(np.abs(x).max()), 1.0)
-            limit = max(tol, ROUNDOFF * EPS * scale * reach)
+            limit = max(tol, ROUNDOFF * EPS * self.scale * reach)
             # at least one Newton step: a gradient below tol at the start may just be a small load
             if it > 0 and (gn <= limit or (last_exact and last_step <= ROUNDOFF * EPS * reach)):
-                converged = True
-                break
+                return _Phase(True, x, E, noise, g, aux, gn, limit, last_exact, last_step)
             if best is None or E < best[2]:
-                best = (gn, x, E, g, aux)
+                best = (gn, x, E, g, aux, noise)
             if it >= max_iter:
                 break
             it += 1
-            total += 1
-            H = hessian(aux, False)
-            scale = float(H[-1].max())
-            exact, cf = False, None
-            try:
-                cf, exact = assembler.factor(H), True
-            except la.LinAlgError:
-                try:
-                    cf = assembler.factor(hessian(aux, True))
-                except la.LinAlgError:
-                    pass
-            step = -gf if cf is None else -assembler.solve_factored(cf, gf)
+            self.total += 1
+            H = self.hessian(aux, False)
+            self.scale = float(H[-1].max())
+            step, exact = self.direction(H, aux, gf)
             if not exact and it > max_iter // 2 and gain <= CREEP * abs(E) + noise:
                 # the clamped steps creep (near a saddle): compare them with a step along
                 # the direction of negative curvature and take the better one
-                out = along_mode(H, E, g, limit, -0.5 * dot(gf, step))
+                out = self.along_mode(x, H, E, g, limit, -0.5 * dot(gf, step))
                 if out is not None:
                     x, (E, noise, g, aux) = out
                     recent = (recent + [E])[-MEMORY:]
-                    escaped, last_exact, last_step = True, False, np.inf
+                    self.escaped, last_exact, last_step = True, False, np.inf
                     continue
             slope = dot(gf, step)
             if not slope < 0:  # not a descent direction (or not finite)
                 step, slope, exact = -gf, -dot(gf, gf), False
             full = -slope <= noise  # the energy cannot rank a step this small
-            ref = max(recent)
-            t, accepted = 1.0, False
-            while t >= 1e-10:
-                xt = x.copy()
-                xt[free] += t * step
-                Et, nt, gt, auxt = energy_grad(xt)
-                if np.isfinite(Et) and (full or Et <= ref + 1e-4 * t * slope):
-                    accepted = True
-                    break
-                t *= 0.5
-            if not accepted:
+            found = self.line_search(x, step, slope, full, max(recent))
+            if found is None:
                 break
+            t, xt, (Et, nt, gt, auxt) = found
             gain = E - Et  # the energy the step gained
             x, E, noise, g, aux = xt, Et, nt, gt, auxt
             recent = (recent + [E])[-MEMORY:]
             last_exact, last_step = exact and t == 1.0, float(np.abs(step).max())
-        if not converged:
-            if best is not None and best[2] < E:
-                gn, x, E, g, aux = best
-            return NewtonResult(x, total, False, escaped, gn, limit)
-        if last_exact and last_step <= 1e-3 * step_scale:
-            break  # a short full step of the exact, positive definite Hessian: a minimum
-        H = hessian(aux, False)
-        try:  # a stable equilibrium has a positive definite Hessian
-            assembler.factor(H)
-            break
-        except la.LinAlgError:
-            pass
-        if not left:
-            break
-        out = along_mode(H, E, g, limit)
-        if out is None:
-            break
-        x, (E, noise, g, aux) = out
-        left, escaped = left - 1, True
-    return NewtonResult(x, total, True, escaped, gn, limit)
+        if best is not None and best[2] < E:
+            gn, x, E, g, aux, noise = best
+        return _Phase(False, x, E, noise, g, aux, gn, limit, last_exact, last_step)
 
 
 class _NewtonPlant(_Plant):

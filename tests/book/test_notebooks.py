@@ -1,7 +1,8 @@
 """The chapters' notebooks as the book shows them: what a reader sees of each code cell.
 
 The book hides the input of a cell tagged ``remove-input`` (its output, if
-any, is still shown). These tests read the stored notebooks, so they need no
+any, is still shown) and collapses the input of a cell tagged ``hide-input`` (a
+reader can open it). These tests read the stored notebooks, so they need no
 build:
 
 * every chapter is stored without outputs, shows no cell that only checks
@@ -14,7 +15,8 @@ build:
   (``asapbook.figures.use_book_style``), every cell that shows a figure gives it a
   caption and a name for ``{numref}`` (cell metadata ``mystnb.figure``), no
   cell reports the notebook's run time, and no code line is longer than 88
-  characters.
+  characters; a cell that only formats a figure or a table is collapsed
+  (``hide-input``), and no other cell is.
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 #: the chapters whose every cell follows the book's conventions
 STRICT = {"02", "03", "04", "05", "06", "07", "08", "09", "10", "11", "12"}
-HIDDEN_TAGS = {"remove-input", "remove-cell", "hide-input"}
+#: a cell tagged so shows the reader no code (``hide-input`` only collapses it: it is shown)
+HIDDEN_TAGS = {"remove-input", "remove-cell"}
 #: calls that put something in front of the reader
 SHOWS = {"print", "display", "show", "HTML", "draw"}
 #: the source of a code line may run to this many characters (ruff formats at 88)
@@ -288,3 +291,119 @@ def test_shows_figure_finds_plt_show_and_helpers():
     assert not shows_figure("def draw_it(k):\n    plt.show()", helpers)
     assert not shows_figure("display(Table(rows, header))", helpers)
     assert not shows_figure("def show(m):\n    return m\n\nshow(3)", helpers)
+
+
+# ------------------------------------- cells that only present a table or a figure
+
+
+def _bound(tree: ast.Module) -> set[str]:
+    """Names a cell binds at its top level (assignments, loops, imports, definitions)."""
+    out: set[str] = set()
+    for stmt in tree.body:
+        if isinstance(stmt, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            out.add(stmt.name)
+            continue
+        if isinstance(stmt, (ast.Import, ast.ImportFrom)):
+            out |= {(a.asname or a.name).split(".")[0] for a in stmt.names}
+            continue
+        for n in ast.walk(stmt):
+            if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store):
+                out.add(n.id)
+    return out
+
+
+def _loaded(tree: ast.Module) -> set[str]:
+    return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+
+
+def _presents(tree: ast.Module, helpers: set[str]) -> bool:
+    """The cell puts a figure or a table in front of the reader."""
+    names = _call_names(tree)
+    if _plt_show(tree) or names & helpers or names & {"display", "HTML", "offline_jshtml"}:
+        return True
+    last = tree.body[-1] if tree.body else None
+    return isinstance(last, ast.Expr) and "Table" in _call_names(last)
+
+
+def _free(tree: ast.Module) -> set[str]:
+    """Names a cell uses that it does not bind itself: what it takes from earlier cells."""
+    return _loaded(tree) - _bound(tree)
+
+
+def _draws_only(tree: ast.Module, helpers: set[str]) -> bool:
+    """Every top-level statement defines a function that shows a figure."""
+    return bool(tree.body) and all(
+        isinstance(s, ast.FunctionDef) and s.name in helpers for s in tree.body
+    )
+
+
+#: a cell of fewer lines than this that presents (a call such as ``show_maps("ends")``) stays
+#: open: it says what is shown and has nothing to collapse
+SHORT = 3
+
+
+def presenting_cells(cells: list[dict]) -> list[int]:
+    """Indices of the code cells that only format a figure or a table: they show one and
+    nothing they bind is used by a later cell, or they only define functions that draw.
+    Cells of fewer than :data:`SHORT` lines do not count."""
+    code = [(i, ast.parse(_code(c))) for i, c in enumerate(cells) if c["cell_type"] == "code"]
+    helpers = figure_functions(cells)
+    out = []
+    for k, (i, tree) in enumerate(code):
+        lines = [
+            ln
+            for ln in _code(cells[i]).split("\n")
+            if ln.strip() and not ln.lstrip().startswith("#")
+        ]
+        if len(lines) < SHORT or top_level_asserts(_code(cells[i])):
+            continue
+        later = set().union(*(_free(t) for _, t in code[k + 1 :]))
+        if _draws_only(tree, helpers) or (_presents(tree, helpers) and not _bound(tree) & later):
+            out.append(i)
+    return out
+
+
+def test_presenting_cells_finds_a_cell_that_only_draws():
+    cells = [
+        {"cell_type": "code", "source": ["x = compute()\n"]},
+        {
+            "cell_type": "code",
+            "source": ["fig, ax = plt.subplots()\n", "ax.plot(x)\n", "plt.show()\n"],
+        },
+        {"cell_type": "code", "source": ["y = 2 * x\n", "plt.plot(y)\n", "plt.show()\n"]},
+        {
+            "cell_type": "code",
+            "source": ["rows = []\n", "rows.append([y])\n", "Table(rows, ['y'])\n"],
+        },
+        {
+            "cell_type": "code",
+            "source": ["rows = [[x]]\n", "rows.append([1])\n", "Table(rows, ['x'])\n"],
+        },
+        {
+            "cell_type": "code",
+            "source": ["def draw(k):\n", "    plt.plot(k)\n", "    plt.show()\n"],
+        },
+        {"cell_type": "code", "source": ["draw(y)\n"]},
+        {"cell_type": "code", "source": ["print(y)\n"]},
+    ]
+    # cell 2 computes y, which later cells use: it stays open; cell 4 binds rows anew, so
+    # cell 3's rows are its own; cell 5 only defines a function that draws; cell 6 is one line
+    assert presenting_cells(cells) == [1, 3, 4, 5]
+
+
+def test_cells_that_only_present_are_collapsed_and_only_they(notebook):
+    cells = strict(notebook)
+    presenting = set(presenting_cells(cells))
+    for i, cell in enumerate(cells):
+        if cell["cell_type"] != "code":
+            continue
+        tags = set(cell.get("metadata", {}).get("tags", []))
+        if i in presenting and not tags & {"remove-input", "remove-cell"}:
+            assert "hide-input" in tags, (
+                f"{notebook.name}, cell {i} only formats a figure or a table: tag it hide-input"
+            )
+        if "hide-input" in tags:
+            assert i in presenting, (
+                f"{notebook.name}, cell {i} is collapsed but computes what a later cell uses: "
+                "show it, or split what it computes into a cell of its own"
+            )
