@@ -327,7 +327,7 @@ class Sliders:
         Gain at the start [1/s] (default 1).
     grippers : str, optional
         The grasp at the start, a key of :data:`GRASPS` (default ``"ends"``).
-    nodes : sequence of two int, optional
+    nodes : (int, int), optional
         The servoed nodes at the start (default :data:`NODES`).
     targets : array_like, optional
         ``(2, 2)`` their targets [m] (default :data:`TARGETS`).

@@ -360,7 +360,7 @@ class MujocoRod(_Plant):
     def equilibrium(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:
         """The ``(n, 2)`` quasi-static shape with the constrained nodes held at the given positions.
 
-        Warm-started from the current :attr:`shape` moved by a linear response
+        Warm-started from the current ``shape`` moved by a linear response
         to the new constrained positions (ASAP's, or MuJoCo's cached
         equilibrium Jacobian after a slow settle: see the module docstring);
         then MuJoCo steps with the velocities zeroed before each step until no
@@ -374,7 +374,7 @@ class MujocoRod(_Plant):
         Returns
         -------
         numpy.ndarray
-            ``(n, 2)`` shape (also stored as :attr:`shape`).
+            ``(n, 2)`` shape (also stored as ``shape``).
 
         Raises
         ------

@@ -99,6 +99,7 @@ __all__ = [
     "run",
     "run_ring",
     "run_suite_task",
+    "RERUN_RTOL",
     "same_run",
     "settle",
     "suite_runs",
@@ -802,8 +803,18 @@ def suite_runs() -> list[tuple[int, float]]:
     return out + [(LENGTH_SWEEP_NODES, L) for L in LENGTHS if L != SUITE_LENGTH]
 
 
-def same_run(stored: dict, fresh: dict, rtol: float = 1e-9) -> bool:
-    """Whether a re-run reproduces a stored run: equal flags and steps, floats to ``rtol``."""
+RERUN_RTOL = 1e-5
+"""Relative tolerance of a re-run's numbers against the stored run (:func:`same_run`).
+
+The elastic rod's Newton solves round differently with other CPUs' floating-point
+kernels, and a loop that ends near its tolerance carries that on: experiment 5 on the
+elastic rod of 11 nodes ends 2.4e-6 apart (relatively) with OpenBLAS's Haswell and
+SandyBridge kernels. Flags and step counts must be equal."""
+
+
+def same_run(stored: dict, fresh: dict, rtol: float = RERUN_RTOL) -> bool:
+    """Whether a re-run reproduces a stored run: equal flags and steps, floats to ``rtol``
+    (default :data:`RERUN_RTOL`)."""
     for k, a in stored.items():
         b = fresh[k]
         if isinstance(a, list):
