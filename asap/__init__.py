@@ -75,6 +75,7 @@ from .model import (
     triad_scales,
 )
 from .plants import ARAPRod, ASAPRod, ElasticRod, Plant, PlantError, fd_equilibrium_jacobian
+from .prediction import ModelRod, Prediction, predict
 from .rig import Rig
 from .validity import convergence_rates, path_report
 
@@ -91,6 +92,7 @@ __all__ = [
     "JacobianSource",
     "LoopDiverged",
     "LoopSettings",
+    "ModelRod",
     "OfflineASAP",
     "OnlineARAP",
     "Oracle",
@@ -99,6 +101,7 @@ __all__ = [
     "Points",
     "Pose",
     "Positions",
+    "Prediction",
     "Record",
     "RestARAP",
     "Rig",
@@ -130,6 +133,7 @@ __all__ = [
     "point_pose",
     "point_pose_jacobian",
     "points_at",
+    "predict",
     "ring_rod",
     "rod_length",
     "rod_points",

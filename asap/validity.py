@@ -39,7 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_array, as_count, as_gain, as_points, dofs
+from ._checks import as_array, as_count, as_gain, as_points, as_positive, dofs
+from .control.inverse import damped_pinv
 from .geometry import _arc_length, wrap_angle
 from .jacobian import gripper_poses_jacobian
 from .model import arap_gradient, asap_gradient, triad_scales
@@ -57,7 +58,7 @@ __all__ = [
 
 
 def convergence_rates(
-    J_plant: ArrayLike, J_model: ArrayLike, gain: float | ArrayLike = 1.0
+    J_plant: ArrayLike, J_model: ArrayLike, gain: float | ArrayLike = 1.0, damping: float = 0.0
 ) -> NDArray[np.complex128]:
     """Local convergence rates of the law ``v = -K J^+ e`` (eqs. (11), (13)) on a plant.
 
@@ -81,6 +82,10 @@ def convergence_rates(
         ``(m, k)`` model Jacobian J of the law.
     gain : float or array_like, optional
         The gain K: a positive scalar or a ``(k, k)`` matrix.
+    damping : float, optional
+        The law's singularity-robust threshold (:func:`asap.control.damped_pinv`): the
+        rates of the law as it runs, which damps ``J^+`` where J is worse conditioned
+        than this. 0 (the default) gives the plain pseudo-inverse ``J^+``.
 
     Returns
     -------
@@ -109,7 +114,8 @@ def convergence_rates(
         )
     m, k = Jm.shape
     K = as_gain(gain, k, "the model Jacobian's columns")
-    P = np.linalg.pinv(Jm)
+    damping = as_positive(damping, "damping", allow_zero=True)
+    P = damped_pinv(Jm, damping)[0] if damping > 0 else np.linalg.pinv(Jm)
     M = Jp @ K @ P if m <= k else P @ Jp @ K
     lam = np.linalg.eigvals(M)
     return lam[np.argsort(lam.real, kind="stable")]

@@ -58,6 +58,10 @@ class Record:
         command was damped).
     blocked : bool
         The strain limit stopped the robot.
+    stalled : bool
+        The stall detector ended the run (``LoopSettings.stall``).
+    diverged : str or None
+        Why the run diverged, if it ended so (``LoopSettings.on_divergence = "stop"``).
     """
 
     t: NDArray[np.float64]
@@ -79,6 +83,41 @@ class Record:
     compute_time: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     condition: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     blocked: bool = False
+    stalled: bool = False
+    diverged: str | None = None
+
+    #: What can become of a run (:attr:`outcome`).
+    OUTCOMES = ("arrived", "stalled", "diverged", "stopped by the strain limit", "out of budget")
+
+    @property
+    def outcome(self) -> str:
+        """What became of the run, one of :data:`OUTCOMES`: it arrived (``||e|| <= tol``), the
+        stall detector found it stuck, it diverged, the strain limit stopped the robot, or
+        the step budget ran out."""
+        if self.converged:
+            return "arrived"
+        if self.blocked:
+            return "stopped by the strain limit"
+        if self.diverged is not None:
+            return "diverged"
+        if self.stalled:
+            return "stalled"
+        return "out of budget"
+
+    @property
+    def reason(self) -> str:
+        """The outcome in one line, with the numbers behind it."""
+        e, tol, k = self.residual, self.tol, self.steps
+        mm = f"{1e3 * e:.3g} mm from the targets"
+        return {
+            "arrived": f"arrived after {k} steps, {mm} (tolerance {1e3 * tol:.3g} mm)",
+            "stalled": f"stalled after {k} steps at {mm}: the error no longer falls and the "
+            "grippers no longer move",
+            "diverged": f"diverged after {k} steps: {self.diverged}",
+            "stopped by the strain limit": f"stopped after {k} steps at {mm}: every part of the "
+            f"next command would stretch the rod beyond {self.settings.max_strain}",
+            "out of budget": f"out of budget after {k} steps, {mm}",
+        }[self.outcome]
 
     @property
     def tol(self) -> float:
@@ -232,6 +271,8 @@ def concat_records(records: Sequence[Record]) -> StagedRecord:
         compute_time=np.concatenate([np.asarray(r.compute_time) for r in records]),
         condition=np.concatenate([np.asarray(r.condition) for r in records]),
         blocked=any(r.blocked for r in records),
+        stalled=any(r.stalled for r in records),
+        diverged=next((r.diverged for r in records if r.diverged is not None), None),
         stage=np.concatenate([np.full(len(r.t), k, dtype=int) for k, r in enumerate(records)]),
         stage_targets=[r.targets for r in records],
         stage_servoed=[tuple(r.servoed) for r in records],

@@ -193,7 +193,8 @@ def simulate(
         return placed if perm is None else placed[perm]
 
     rec = _Recorder(q, state, plant)
-    converged = blocked = False
+    converged = blocked = stalled = False
+    diverged = None
     for _ in range(steps + 1):
         e = controller.error(q[servoed], tgt)
         rec.errors.append(e)
@@ -202,6 +203,9 @@ def simulate(
             break
         if len(rec.vels) == steps:
             break
+        if settings.stall is not None and rec.stalled(settings.stall, settings.stall_drop, tol):
+            stalled = True
+            break
         seen = sensor.shape(rec.shapes)
         t0 = time.perf_counter()
         controller.observe(seen, sensor.state(rec.states))
@@ -209,7 +213,13 @@ def simulate(
         elapsed = time.perf_counter() - t0
         condition = float(getattr(controller, "last_condition", np.nan))
         v = limit_command(v, settings.max_speed, settings.max_rate)
-        guard.check(state, v, e, len(rec.vels))
+        try:
+            guard.check(state, v, e, len(rec.vels))
+        except LoopDiverged as err:
+            if settings.on_divergence == "raise":
+                raise
+            diverged = str(err)
+            break
         q_prev = q
         if settings.max_strain is None:
             q = plant.equilibrium(place(state + dt * v))
@@ -234,6 +244,8 @@ def simulate(
         feature=controller.feature,
         weights=controller.weights,
         blocked=blocked,
+        stalled=stalled,
+        diverged=diverged,
     )
 
 
@@ -320,6 +332,19 @@ class _Recorder:
         self.s_min.append(s.min())
         self.s_max.append(s.max())
         self.length.append(plant.length())
+
+    def stalled(self, window: int, drop: float, tol: float) -> bool:
+        """No progress over the last ``window`` steps: ``||e||`` fell by less than ``drop`` of
+        itself, and the grippers moved less than ``tol`` in all (the sum of each step's
+        largest gripper displacement)."""
+        if len(self.errors) <= window:
+            return False
+        now = float(np.linalg.norm(self.errors[-1]))
+        before = float(np.linalg.norm(self.errors[-1 - window]))
+        if before - now >= drop * now:
+            return False
+        moves = np.diff(np.array(self.states[-1 - window :])[..., :2], axis=0)
+        return float(np.hypot(moves[..., 0], moves[..., 1]).max(axis=1).sum()) < tol
 
     def record(self, dt: float, *, rig: Rig, **fields: Any) -> Record:
         K = len(self.vels)

@@ -9,6 +9,9 @@ from .._checks import as_count, as_optional_positive, as_positive
 
 __all__ = ["LoopSettings"]
 
+#: fields added after results were first stored, with their defaults (see ``to_dict``)
+_LATER = {"stall": None, "stall_drop": 0.01, "on_divergence": "raise"}
+
 
 def _seed(seed: object) -> int | tuple[int, ...]:
     if isinstance(seed, (bool,)) or seed is None:
@@ -47,6 +50,19 @@ class LoopSettings:
         The controller sees the shape of ``delay`` steps ago.
     seed : int or tuple of int
         Seed of the sensing noise (``numpy.random.default_rng(seed)``).
+    stall : int or None
+        Stop a run that has stalled (``Record.outcome == "stalled"``): over the last
+        ``stall`` steps the true ``||e||`` fell by less than ``stall_drop`` of itself
+        and the grippers moved, all together, less than ``tol`` (the error is stuck at
+        a floor it cannot leave: an under-actuated task whose targets are out of
+        reach). None (the default): never.
+    stall_drop : float
+        The relative fall of ``||e||`` below which a window of ``stall`` steps counts
+        as no progress, in (0, 1).
+    on_divergence : {"raise", "stop"}
+        What a run that diverges does (a non-finite command, or grippers sent far
+        away): raise :class:`asap.LoopDiverged` (the default), or end, its record
+        saying so (``Record.outcome == "diverged"``).
 
     Raises
     ------
@@ -70,6 +86,9 @@ class LoopSettings:
     noise: float = 0.0
     delay: int = 0
     seed: int | tuple[int, ...] = 0
+    stall: int | None = None
+    stall_drop: float = 0.01
+    on_divergence: str = "raise"
 
     def __post_init__(self) -> None:
         checked = {
@@ -82,7 +101,14 @@ class LoopSettings:
             "noise": as_positive(self.noise, "noise (a standard deviation)", allow_zero=True),
             "delay": as_count(self.delay, "delay (a number of steps)"),
             "seed": _seed(self.seed),
+            "stall": None if self.stall is None else as_count(self.stall, "stall", minimum=2),
+            "stall_drop": as_positive(self.stall_drop, "stall_drop"),
+            "on_divergence": self.on_divergence,
         }
+        if not checked["stall_drop"] < 1.0:
+            raise ValueError(f"stall_drop is a fraction in (0, 1), got {self.stall_drop!r}")
+        if self.on_divergence not in ("raise", "stop"):
+            raise ValueError(f"on_divergence must be 'raise' or 'stop', got {self.on_divergence!r}")
         for k, v in checked.items():
             object.__setattr__(self, k, v)
 
@@ -97,10 +123,16 @@ class LoopSettings:
         return LoopSettings(**{**asdict(self), **changes})
 
     def to_dict(self) -> dict:
-        """The fields as a JSON-friendly dict (the seed as a list if it is a sequence)."""
+        """The fields as a JSON-friendly dict (the seed as a list if it is a sequence).
+
+        The stall detector's and the divergence fields are left out while they have their
+        defaults, so that settings stored before they existed read back equal."""
         d = asdict(self)
         if isinstance(d["seed"], tuple):
             d["seed"] = list(d["seed"])
+        for name in _LATER:
+            if d[name] == _LATER[name]:
+                del d[name]
         return d
 
     @classmethod
