@@ -444,20 +444,26 @@ def slice_path(
     steps: int = 20,
     max_iter: int = 20,
     tol: float = 1e-9,
+    max_jump: float = 0.05,
 ) -> SliceReport:
-    """Follow the gripper slice ``g0 + range(J^+)`` that law (11) keeps to, towards the targets.
+    """Follow, on the plant itself, the gripper slice that law (11) keeps to, towards the targets.
+
+    **A diagnostic, not a prediction**: it runs the very rod the loop runs on (an
+    oracle). The offline prediction, which never sees the rod, is :func:`asap.predict`.
 
     With a constant model Jacobian J (eq. (9)) every command ``v = -K J^+ e`` of
-    eq. (11) lies in the range of ``J^+``, so from the start ``g0`` the grippers
-    stay on ``g = g0 + J^+ w``, ``w`` in R^m. With more gripper coordinates than
+    eq. (11) lies in the range of ``K J^+``, so from the start ``g0`` the grippers
+    stay on ``g = g0 + K J^+ w``, ``w`` in R^m (for a scalar gain, ``g0 + range(J^+)``). With more gripper coordinates than
     features (``m < k``) the targets' own gripper state is in general not on it:
     the loop can only arrive at a state of the slice that puts the servoed nodes on
     their targets. This follows the plant along the slice while the error goes
     down the straight line ``e(t) = (1 - t) e0``, ``t`` from 0 to 1 in ``steps``
     steps (halved where Newton's method on ``w`` fails to converge, with the
     plant's exact Jacobian :func:`plant_jacobian`), and reports the rod's length
-    and the rates :func:`convergence_rates` at each state. The plant is left at
-    the last state.
+    and the rates :func:`convergence_rates` at each state. A Newton iterate that
+    changes the rod's length by more than ``max_jump`` of its rest length from the
+    last accepted state has jumped to another equilibrium: the step is halved
+    instead. The plant is left at the last state.
 
     Parameters
     ----------
@@ -474,6 +480,9 @@ def slice_path(
         Newton iterations per step before the step is halved.
     tol : float, optional
         Newton's tolerance on the error [m].
+    max_jump : float, optional
+        Largest change of the rod's length over its rest length between two accepted
+        states (and within one step's Newton iterations).
 
     Returns
     -------
@@ -503,7 +512,11 @@ def slice_path(
             f"slice_path needs no more features than gripper coordinates, got {m} > {k}: "
             "the slice is then every gripper state"
         )
-    P = np.linalg.pinv(J)
+    K = controller.gain
+    # the law's commands span range(K J^+); for a scalar gain that is range(J^+)
+    scalar = bool(np.array_equal(K, K[0, 0] * np.eye(len(K))))
+    P = np.linalg.pinv(J) if scalar else K @ np.linalg.pinv(J)
+    max_jump = as_positive(max_jump, "max_jump")
     anchors = plant.shape[list(rig.anchored)].copy()
     shape = (rig.n_grippers, rig.gripper_dof)
 
@@ -515,7 +528,7 @@ def slice_path(
     e0 = controller.error(q[servoed], x_star)
     states = [g.reshape(shape).copy()]
     lengths = [plant.length() / plant.rest_length()]
-    rates = [convergence_rates(plant_jacobian(plant, controller), J)]
+    rates = [convergence_rates(plant_jacobian(plant, controller), J, K)]
     t, h = 0.0, 1.0 / steps
     while t < 1.0 and h >= 1e-3 / steps:
         t_new = min(1.0, t + h)
@@ -527,6 +540,8 @@ def slice_path(
             q = settle(w)
             if not getattr(plant, "converged", True):
                 break
+            if abs(plant.length() / plant.rest_length() - lengths[-1]) > max_jump:
+                break  # another equilibrium: not the loop's continuous path
             r = controller.error(q[servoed], x_star) - aim
             Js = plant_jacobian(plant, controller)
             if np.abs(r).max() <= tol:
@@ -544,7 +559,7 @@ def slice_path(
         h = min(2.0 * h, 1.0 / steps)
         states.append(g.reshape(shape).copy())
         lengths.append(plant.length() / plant.rest_length())
-        rates.append(convergence_rates(Js, J))
+        rates.append(convergence_rates(Js, J, K))
     error = float(np.linalg.norm(controller.error(plant.shape[servoed], x_star)))
     return SliceReport(
         reached=float(t),

@@ -334,3 +334,39 @@ def test_slice_path_refuses_what_has_no_slice():
         slice_path(asap.ARAPRod(rest, ends), ctrl, rest[[3, 5, 8]])
     with pytest.raises(ValueError, match="steps"):
         slice_path(asap.ARAPRod(rest, ends), asap.ShapeController(rest, [5], ends), rest[[5]], 0)
+
+
+def test_a_slice_step_that_jumps_to_another_equilibrium_is_halved():
+    # the same slice, followed with a tiny allowance for the rod's length to change between
+    # two accepted states: it takes more, shorter steps and ends at the same place
+    n = 16
+    rest = asap.arc_rod(n, 1.0, -1.0)
+    rig = asap.Rig.both_ends(n)
+    ctrl = asap.ShapeController(rest, [6], rig)
+    targets = rest[[6]] + np.array([[0.05, -0.08]])
+    free = slice_path(asap.ASAPRod(rest, rig), ctrl, targets, steps=4)
+    tight = slice_path(asap.ASAPRod(rest, rig), ctrl, targets, steps=4, max_jump=0.005)
+    assert len(tight.states) > len(free.states) == 5
+    assert np.abs(np.diff(tight.lengths)).max() <= 0.005
+    np.testing.assert_allclose(tight.states[-1], free.states[-1], atol=1e-9)
+    with pytest.raises(ValueError, match="max_jump"):
+        slice_path(asap.ASAPRod(rest, rig), ctrl, targets, max_jump=0.0)
+
+
+def test_with_a_matrix_gain_the_slice_is_the_range_of_k_j_plus():
+    # the law's commands -K J^+ e span range(K J^+): with K = diag(1, 1, 3, 3) every state
+    # of the slice is g0 + K J^+ w
+    rest, rig, ctrl, made, targets = _one_node_task(20, 7, (-0.15, 0.12))
+    K = np.diag([1.0, 1.0, 3.0, 3.0])
+    ctrl_k = asap.ShapeController(rest, [7], rig, gain=K)
+    rep = slice_path(asap.ARAPRod(rest, rig), ctrl_k, targets)
+    assert rep.reached == 1.0
+    P = K @ np.linalg.pinv(ctrl_k.jacobian())
+    g0 = rig.state(rest).ravel()
+    for g in rep.states:
+        d = g.ravel() - g0
+        w = np.linalg.lstsq(P, d, rcond=None)[0]
+        np.testing.assert_allclose(P @ w, d, atol=1e-9)
+    # and it is not the slice of a scalar gain
+    plain = slice_path(asap.ARAPRod(rest, rig), ctrl, targets)
+    assert np.abs(plain.states[-1] - rep.states[-1]).max() > 1e-3
