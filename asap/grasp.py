@@ -1,32 +1,29 @@
-"""Where to grip: choosing a grasp offline with the convergence criterion of :mod:`asap.validity`.
+"""Where to grip: choosing a grasp offline, with the prediction of :func:`asap.predict`.
 
 The paper names it as future work: "exploring the use of our formulation to
 find suitable grasping points for a given shape control task". Given only the
 rest shape, the servoed nodes and their targets, :func:`choose_grasp` scores
-every candidate grasp with two offline models of the rod and returns the best:
+every candidate grasp offline and returns the best. It never simulates the rod
+the robot will hold: every model it runs is a **model rod** built from the rest
+shape and nominal parameters (:class:`asap.ModelRod`, by default a nearly
+inextensible elastic rod).
 
 1. the ASAP model (eqs. (1)-(3)): its equilibrium is linear in the held
    positions, so the least gripper motion from rest that puts the servoed nodes
    nearest their targets is one least-squares solve (law (11)): a starting guess (for a
    straight rod and two position grippers every grasp reaches the same
    similarities of the rest shape, so this alone cannot rank grasps);
-2. an ARAP model of the rod (:class:`asap.ARAPRod`, a model evaluated offline,
-   not the plant): the gripper state that reaches the targets on it (Gauss–Newton
+2. the model rod: the gripper state that reaches the targets on it (Gauss–Newton
    from the ASAP answer), and the smallest real part of the convergence rates of
    the offline law along the straight gripper path from rest to that state
    (:func:`asap.validity.path_report`).
 
-The score is that worst rate; a grasp whose ARAP model cannot reach the targets,
-or reaches them only by straining an edge by more than ``max_strain`` (an ARAP
-rod stretches to any target; a real one does not), scores minus infinity.
-
-Positive rates are a local, force-free statement: a loop with positive rates
-can still be stopped by a force-limited robot when the offline law pulls the
-grippers apart (the chapter on where the offline Jacobian works). So
-:func:`choose_grasp` finally runs the offline law in closed loop **on the ARAP
-model** (:func:`asap.simulate` with the robot's strain limit) for the best few
-grasps, best score first, and takes the first that reaches the targets on the
-model. Nothing is run on the plant.
+The score is that worst rate; a grasp whose model cannot reach the targets, or
+reaches them only by straining an edge by more than ``max_strain``, scores minus
+infinity. Positive rates are a local, force-free statement, so the best few
+grasps are finally **predicted** (:func:`asap.predict`: the offline law run in
+closed loop on the model rod with the robot's limits), and the grasp predicted
+to arrive soonest wins.
 """
 
 from __future__ import annotations
@@ -42,33 +39,28 @@ from ._checks import as_count, as_nodes, as_points, as_positive, as_rest
 from .control import ShapeController
 from .geometry import edge_strain
 from .jacobian import servo_jacobian
-from .loop import LoopSettings, simulate
+from .loop import LoopSettings
 from .model import ASAPModel
-from .plants import ARAPRod, PlantError
+from .plants import PlantError
+from .prediction import PREDICT_LOOP, ModelRod, Prediction, predict, toward_targets
 from .rig import Rig
 from .validity import path_report, plant_jacobian
 
 __all__ = [
     "MAX_STRAIN",
-    "MODEL_LOOP",
     "REACH_TOL",
     "GraspScore",
     "choose_grasp",
-    "model_loop_reaches",
+    "predict_grasps",
     "score_grasps",
 ]
 
-#: Targets farther than this [m] from what a grasp's ARAP model reaches make it unusable (a tenth of
+#: Targets farther than this [m] from what a grasp's model reaches make it unusable (a tenth of
 #: the success tolerance: a grasp that only nearly reaches them leaves the loop stalled at millimetres).
 REACH_TOL = 1e-4
-#: A grasp whose ARAP model reaches the targets only by straining an edge by more than this is unusable
+#: A grasp whose model reaches the targets only by straining an edge by more than this is unusable
 #: by default (the loops of this package limit the rod's strain to 2 %).
 MAX_STRAIN = 0.02
-#: The closed loop :func:`choose_grasp` runs on the ARAP model of the best grasps: the benchmark's
-#: robot (0.1 s period, 0.1 m/s, 0.5 rad/s, 1 mm, a 2 % strain limit), 100 s.
-MODEL_LOOP = LoopSettings(
-    dt=0.1, steps=1000, tol=1e-3, max_speed=0.1, max_rate=0.5, max_strain=MAX_STRAIN
-)
 
 
 @dataclass(frozen=True)
@@ -76,9 +68,9 @@ class GraspScore:
     """How good one candidate grasp is for a task (see :func:`score_grasps`).
 
     ``score`` is the worst convergence rate along the path (minus infinity if
-    unreachable), ``residual`` the distance [m] the ARAP model leaves between the
+    unreachable), ``residual`` the distance [m] the model rod leaves between the
     servoed nodes and their targets, ``asap_residual`` the ASAP model's, ``strain``
-    the largest edge strain of the ARAP model's shape at the targets
+    the largest edge strain of the model rod's shape at the targets
     (:func:`asap.geometry.edge_strain`; infinity if it was not reached).
     """
 
@@ -131,10 +123,10 @@ def _asap_reach(model: ASAPModel, rig: Rig, servoed: list[int], targets: NDArray
     return x.reshape(-1, 2), float(np.abs(resid).max())
 
 
-def _arap_reach(
-    plant: ARAPRod, ctrl: ShapeController, servoed: list[int], targets, start_state, iterations: int
+def _model_reach(
+    plant, ctrl: ShapeController, servoed: list[int], targets, start_state, iterations: int
 ):
-    """Gauss–Newton on the ARAP model from ``start_state``: the state nearest the targets."""
+    """Gauss–Newton on the model rod from ``start_state``: the state nearest the targets."""
     rig = ctrl.rig
     rest = plant.rest
     anchors = rest[list(rig.anchored)]
@@ -162,13 +154,14 @@ def _arap_reach(
 
 def _score(
     c, rig: Rig, sv: list[int], tg, model: ASAPModel, iterations: int, points: int,
-    max_strain: float,
+    max_strain: float, rod: ModelRod,
 ) -> GraspScore:  # fmt: skip
     state, asap_res = _asap_reach(model, rig, sv, tg, c)
     try:
-        plant = ARAPRod(c, rig, strict=False)  # an unsettled model makes the grasp unusable
+        bent = c if rig.closed else toward_targets(c, sv, tg)
+        plant = rod.build(bent, rig)  # an unsettled model makes the grasp unusable
         ctrl = ShapeController(c, sv, rig)
-        goal, res = _arap_reach(plant, ctrl, sv, tg, state, iterations)
+        goal, res = _model_reach(plant, ctrl, sv, tg, state, iterations)
         if res > REACH_TOL:
             return GraspScore(rig, -np.inf, res, asap_res)
         plant.reset()
@@ -189,6 +182,7 @@ def score_grasps(
     iterations: int = 12,
     points: int = 21,
     max_strain: float = MAX_STRAIN,
+    model: str | ModelRod = "elastic",
 ) -> list[GraspScore]:
     """Score candidate grasps for a task, offline (see the module docstring).
 
@@ -203,11 +197,13 @@ def score_grasps(
     candidates : sequence of Rig
         The grasps to consider.
     iterations : int, optional
-        Gauss–Newton iterations on the ARAP model to reach the targets.
+        Gauss–Newton iterations on the model rod to reach the targets.
     points : int, optional
         Points of the path report.
     max_strain : float, optional
         Largest edge strain at the targets of a usable grasp (``MAX_STRAIN``).
+    model : str or ModelRod, optional
+        The model rod (as :func:`asap.predict`).
 
     Returns
     -------
@@ -220,12 +216,13 @@ def score_grasps(
     iterations = as_count(iterations, "iterations", minimum=1)
     points = as_count(points, "points", minimum=2)
     max_strain = as_positive(max_strain, "max_strain")
+    rod = _model_rod(model)
     models: dict[bool, ASAPModel] = {}
     out = []
     for rig in candidates:
         cc = rig.check(c, servoed=sv)
-        model = models.setdefault(rig.closed, ASAPModel(cc, rig.closed))
-        out.append(_score(cc, rig, sv, tg, model, iterations, points, max_strain))
+        asap_model = models.setdefault(rig.closed, ASAPModel(cc, rig.closed))
+        out.append(_score(cc, rig, sv, tg, asap_model, iterations, points, max_strain, rod))
     out.sort(key=lambda g: (-g.score, g.residual))
     return out
 
@@ -236,7 +233,8 @@ def _neighbours(rig: Rig, n: int, reach: int, closed: bool) -> list[Rig]:
         firsts = [p[0] for p in rig.grippers]
         for shift in itertools.product(range(-reach, reach + 1), repeat=len(firsts)):
             pairs = tuple((f + d, f + d + 1) for f, d in zip(firsts, shift))
-            if all(0 <= a and b < n for a, b in pairs):
+            held = [k for p in pairs for k in p]
+            if all(0 <= a and b < n for a, b in pairs) and len(set(held)) == len(held):
                 out.append(Rig(grippers=pairs, anchored=rig.anchored, closed=closed))
     else:
         for shift in itertools.product(range(-reach, reach + 1), repeat=len(rig.gripped)):
@@ -246,49 +244,56 @@ def _neighbours(rig: Rig, n: int, reach: int, closed: bool) -> list[Rig]:
     return out
 
 
-def model_loop_reaches(
+def _model_rod(model: str | ModelRod) -> ModelRod:
+    if isinstance(model, str):
+        return ModelRod(model)
+    if not isinstance(model, ModelRod):
+        raise ValueError(
+            f"model must be a plant kind or an asap.ModelRod, got {type(model).__name__}: "
+            "a grasp is chosen without the rod itself"
+        )
+    return model
+
+
+def predict_grasps(
     rest: ArrayLike,
     servoed: Sequence[int],
     targets: ArrayLike,
-    rig: Rig,
-    loop: LoopSettings = MODEL_LOOP,
-) -> bool:
-    """Whether the offline law (11)/(13) reaches the targets in closed loop on an ARAP model.
+    rigs: Sequence[Rig],
+    *,
+    model: str | ModelRod = "elastic",
+    settings: LoopSettings | None = None,
+) -> list[tuple[Rig, Prediction]]:
+    """Predict each grasp with :func:`asap.predict`, best first.
 
-    Runs :func:`asap.simulate` with the offline ASAP controller on
-    :class:`asap.ARAPRod` (a model of the rod evaluated offline, not the plant)
-    from rest, with ``loop`` (by default :data:`MODEL_LOOP`, whose strain limit
-    stops a robot that would stretch the rod).
+    Best: predicted to arrive, then by the prediction's score (an arrival in fewer
+    steps scores more); the order of ``rigs`` breaks ties.
 
     Parameters
     ----------
     rest : array_like
-        ``(n, 2)`` rest shape.
+        ``(n, 2)`` nominal rest shape.
     servoed : sequence of int
         The servoed nodes.
     targets : array_like
         ``(n_s, 2)`` their targets [m].
-    rig : Rig
-        The grasp.
-    loop : LoopSettings, optional
-        The closed loop.
+    rigs : sequence of Rig
+        The grasps.
+    model : str or ModelRod, optional
+        The model rod.
+    settings : LoopSettings, optional
+        The robot's loop (default :data:`asap.prediction.PREDICT_LOOP`).
 
     Returns
     -------
-    bool
-        True if the loop ended within ``loop.tol`` of the targets.
+    list of (Rig, Prediction)
     """
-    c = as_rest(rest, rig.closed)
-    sv = as_nodes(servoed, "servoed", len(c))
-    tg = as_points(targets, "targets", n=len(sv))
-    if not isinstance(loop, LoopSettings):
-        raise TypeError(f"loop must be a LoopSettings, got {type(loop).__name__}")
-    cc = rig.check(c, servoed=sv)
-    try:
-        rec = simulate(ShapeController(cc, sv, rig), ARAPRod(cc, rig), tg, loop)
-    except (PlantError, ValueError, np.linalg.LinAlgError):
-        return False
-    return bool(rec.converged)
+    out = []
+    for k, rig in enumerate(rigs):
+        p = predict(rest, rig, servoed, targets, model=model, settings=settings)
+        out.append((p.arrives is True, p.score, -k, rig, p))
+    out.sort(key=lambda x: x[:3], reverse=True)
+    return [(rig, p) for *_, rig, p in out]
 
 
 def choose_grasp(
@@ -304,15 +309,17 @@ def choose_grasp(
     stride: int = 3,
     keep: int = 5,
     max_strain: float = MAX_STRAIN,
-    loop: LoopSettings | None = MODEL_LOOP,
+    model: str | ModelRod = "elastic",
+    settings: LoopSettings | None = PREDICT_LOOP,
 ) -> Rig:
     """Choose where to grip for a shape-servoing task, offline (the paper's future work).
 
-    Scores the candidate grasps with :func:`score_grasps` (an ARAP model of the rod
-    reaches the targets, and the convergence rates of the offline law are evaluated
-    along the path to them), first coarsely over the candidates, then in full over
-    the best few and their neighbours, and returns the best. Uses only the rest shape, the
-    servoed nodes and their targets: the plant is not run.
+    Scores the candidate grasps with :func:`score_grasps` (a model rod reaches the
+    targets, and the convergence rates of the offline law are evaluated along the
+    path to them), first coarsely over the candidates, then in full over the best
+    few and their neighbours, predicts the best ``keep`` (:func:`predict_grasps`) and
+    returns the one predicted to arrive soonest. Uses only the rest shape, the
+    servoed nodes and their targets: the rod the robot will hold is never run.
 
     Parameters
     ----------
@@ -340,18 +347,19 @@ def choose_grasp(
         (each node moved by up to ``stride // 2``) scored in full.
     max_strain : float, optional
         Largest edge strain at the targets of a usable grasp (``MAX_STRAIN``).
-    loop : LoopSettings or None, optional
-        The closed loop run on the ARAP model of the ``keep`` best-scored grasps
-        (:func:`model_loop_reaches`); ``None`` skips it (the best score wins).
+    model : str or ModelRod, optional
+        The model rod every score and prediction runs on (as :func:`asap.predict`).
+    settings : LoopSettings or None, optional
+        The robot's loop the ``keep`` best-scored grasps are predicted with
+        (:func:`predict_grasps`); ``None`` skips the prediction (the best score wins).
 
     Returns
     -------
     Rig
-        The best grasp: of those whose ARAP model reaches the targets (within
-        :data:`REACH_TOL`, straining no edge by more than ``max_strain``), the
-        first by worst rate whose closed loop on the model arrives (or, if none
-        does, the best by worst rate); if no grasp reaches the targets, the one
-        that comes closest.
+        The best grasp: of those whose model reaches the targets (within
+        :data:`REACH_TOL`, straining no edge by more than ``max_strain``), the one
+        predicted to arrive soonest (or, if none is, the best by worst rate); if no
+        grasp reaches the targets, the one that comes closest.
 
     Raises
     ------
@@ -360,10 +368,9 @@ def choose_grasp(
 
     Notes
     -----
-    The ARAP model reaches the targets from rest, so it needs the same buckled branch as
-    the rod: give the rest shape as it is, not idealised. A perfectly straight rod pushed
-    along its chord buckles to a side that only round-off chooses
-    (:func:`asap.imperfect_rest` makes the book's rods a micrometre off straight).
+    The model rod reaches the targets from rest on the buckled branch the targets are
+    on: for an open rod it is bent a micrometre towards their side
+    (:func:`asap.prediction.toward_targets`), as :func:`asap.predict` does.
 
     Examples
     --------
@@ -384,8 +391,11 @@ def choose_grasp(
     count = as_count(count, "count", minimum=1)
     stride = as_count(stride, "stride", minimum=1)
     keep = as_count(keep, "keep", minimum=1)
-    if loop is not None and not isinstance(loop, LoopSettings):
-        raise TypeError(f"loop must be a LoopSettings or None, got {type(loop).__name__}")
+    if settings is not None and not isinstance(settings, LoopSettings):
+        raise ValueError(
+            f"settings must be an asap.LoopSettings or None, got {type(settings).__name__}"
+        )
+    rod = _model_rod(model)
     anch = tuple(as_nodes(anchored, "anchored", len(c), allow_empty=True))
     candidates_given = candidates
     if candidates is None:
@@ -408,7 +418,9 @@ def choose_grasp(
     if not cands:
         raise ValueError("no candidate grasp pins the rod without holding a servoed node")
     # coarse: every candidate, a short Gauss-Newton and a short path
-    coarse = score_grasps(c, sv, targets, cands, iterations=5, points=6, max_strain=max_strain)
+    coarse = score_grasps(
+        c, sv, targets, cands, iterations=5, points=6, max_strain=max_strain, model=rod
+    )
     # refine: the best few and their neighbours (nodes moved by up to `stride // 2`), in full
     seen = {g.rig for g in coarse}
     pool = {g.rig for g in coarse[:keep]}
@@ -418,13 +430,15 @@ def choose_grasp(
                 usable(r for r in _neighbours(g.rig, len(c), stride // 2, closed) if r not in seen)
             )
     scores = score_grasps(
-        c, sv, targets, sorted(pool, key=repr), iterations=12, points=21, max_strain=max_strain
-    )
+        c, sv, targets, sorted(pool, key=repr), iterations=12, points=21,
+        max_strain=max_strain, model=rod,
+    )  # fmt: skip
     best = scores[0]  # reachable ones by their worst rate, then the others by residual
     if not np.isfinite(best.residual):
-        raise ValueError("no candidate grasp's ARAP model settles on the way to the targets")
-    if loop is not None:
-        for g in [g for g in scores if np.isfinite(g.score)][:keep]:
-            if model_loop_reaches(c, sv, targets, g.rig, loop):
-                return g.rig
+        raise ValueError("no candidate grasp's model rod settles on the way to the targets")
+    reachable = [g.rig for g in scores if np.isfinite(g.score)][:keep]
+    if settings is not None and reachable:
+        (rig, p), *_ = predict_grasps(c, sv, targets, reachable, model=rod, settings=settings)
+        if p.arrives:
+            return rig
     return best.rig

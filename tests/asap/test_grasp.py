@@ -1,10 +1,12 @@
 """Choosing a grasp offline (asap.grasp)."""
 
+import inspect
+
 import numpy as np
 import pytest
 
 import asap
-from asap.grasp import REACH_TOL, GraspScore, score_grasps
+from asap.grasp import REACH_TOL, GraspScore, predict_grasps, score_grasps
 
 
 @pytest.fixture(scope="module")
@@ -40,18 +42,18 @@ def test_scores_are_sorted_and_the_worst_rate_of_a_reachable_grasp(task):
     vals = [s.score for s in scores]
     assert vals == sorted(vals, reverse=True)
     gen = next(s for s in scores if s.rig == generating)
-    # the generating grasp reaches the targets on the ARAP model (it made them on it)
+    # the generating grasp reaches the targets on the model rod (the ARAP rod made them)
     assert gen.residual <= REACH_TOL and np.isfinite(gen.score)
 
 
 def test_a_target_reached_only_by_stretching_the_rod_scores_minus_infinity():
     rest = asap.straight_rod(20, 1.0)
     # node 0 anchored, one gripper at the end: the middle node 0.6 m from the anchor needs the
-    # rod (1 m) stretched by a fifth; the ARAP model reaches it so, a real rod would not
+    # rod (1 m) stretched by a fifth; the model rod reaches it only so
     rig = asap.Rig(gripped=(19,), anchored=(0,))
     far = np.array([[0.6, 0.0]])
     (s,) = score_grasps(rest, [10], far, [rig])
-    assert s.residual <= REACH_TOL and s.strain > 0.15 and s.score == -np.inf
+    assert s.residual <= REACH_TOL and s.strain > 0.1 and s.score == -np.inf
     (loose,) = score_grasps(rest, [10], far, [rig], max_strain=0.5)
     assert np.isfinite(loose.score) and loose.strain == s.strain
 
@@ -75,8 +77,7 @@ def test_pose_grippers_and_given_candidates(task):
 
 def test_a_ring_gets_a_closed_grasp():
     n = 24
-    phi = 2 * np.pi * np.arange(n) / n
-    rest = 0.16 * np.c_[np.cos(phi), np.sin(phi)]
+    rest = asap.ring_rod(n, radius=0.16)
     targets = rest[[6]] * 0.98
     rig = asap.choose_grasp(rest, [6], targets, closed=True, stride=6, keep=1)
     assert rig.closed and 6 not in rig.gripped
@@ -121,26 +122,20 @@ def test_inputs_are_not_modified(task):
     assert np.array_equal(r, rest) and np.array_equal(t, targets)
 
 
-def test_the_model_loop_sees_a_robot_stopped_by_stretching():
-    # one servoed node near an end, grippers at both ends pushed together: the rates are
-    # positive, but the offline law pulls the grippers apart and the 2 % strain limit stops it
-    from asap.grasp import MODEL_LOOP, model_loop_reaches
-    from asapbook.experiments import validity_map as V
-
-    cell = V.map_cell("arap", "ends", (5,), -0.49, 0.151, points=5)
-    assert cell["valid"] and cell["goal_rate"] > 0
-    rest, rig = V.rest_shape("ends"), V.SETUPS["ends"].rig
-    assert not model_loop_reaches(rest, [5], cell["targets"], rig)
-    free = MODEL_LOOP.replace(max_strain=None, steps=400)
-    assert model_loop_reaches(rest, [5], cell["targets"], rig, free)
-
-
-def test_the_model_loop_reaches_the_generating_grasps_targets(task):
-    from asap.grasp import model_loop_reaches
-
+def test_the_best_grasps_are_predicted_and_ranked(task):
     rest, servoed, targets, generating = task
-    assert model_loop_reaches(rest, servoed, targets, generating)
-    with pytest.raises(TypeError, match="loop"):
-        model_loop_reaches(rest, servoed, targets, generating, loop={"steps": 10})
-    with pytest.raises(TypeError, match="loop"):
-        asap.choose_grasp(rest, servoed, targets, loop=5)
+    far = asap.Rig(gripped=(0, 3))  # both grippers at one end: it cannot bend the middle so
+    ranked = predict_grasps(rest, servoed, targets, [far, generating])
+    assert [r for r, _ in ranked] == [generating, far]
+    (_, best), (_, worst) = ranked
+    assert best.arrives is True and best.score > 0 and worst.score < best.score
+
+
+def test_no_plant_is_ever_given_to_the_chooser(task):
+    rest, servoed, targets, generating = task
+    for fn in (asap.choose_grasp, score_grasps, predict_grasps):
+        assert "plant" not in inspect.signature(fn).parameters
+    with pytest.raises(ValueError, match="without the rod itself"):
+        asap.choose_grasp(rest, servoed, targets, model=asap.ARAPRod(rest, generating))
+    with pytest.raises(ValueError, match="settings"):
+        asap.choose_grasp(rest, servoed, targets, settings=5)

@@ -171,3 +171,24 @@ def test_record_outcomes_and_the_stall_detector():
     # settings stored before the stall detector existed read back equal
     assert "stall" not in asap.LoopSettings().to_dict()
     assert asap.LoopSettings.from_dict(asap.LoopSettings(stall=9).to_dict()).stall == 9
+
+
+def test_a_robot_stopped_by_stretching_is_predicted_so():
+    # one servoed node near an end, grippers at both ends pushed together and lifted: the
+    # rates are positive, but the offline law pulls the grippers apart and the 2 % strain
+    # limit stops it; without the limit the model arrives
+    n = 40
+    rest = asap.straight_rod(n, 1.0)
+    rig = asap.Rig.both_ends(n)
+    rod = asap.ARAPRod(asap.imperfect_rest(rest), rig)
+    start = rig.state(rest)
+    goal = start + [[0.0, 0.0], [-0.49, 0.151]]
+    for t in np.linspace(0.0, 1.0, 21)[1:]:
+        q = rod.equilibrium(rig.positions((1 - t) * start + t * goal, rest))
+    targets = q[[5]]
+    p = asap.predict(rest, rig, [5], targets)
+    assert p.arrives is False and p.reason == "strain"
+    assert p.max_stretch > 1.0 + 0.95 * prediction.PREDICT_LOOP.max_strain
+    free = asap.predict(rest, rig, [5], targets, settings=prediction.PREDICT_LOOP.replace(
+        max_strain=None, steps=400))  # fmt: skip
+    assert free.arrives is True
