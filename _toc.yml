@@ -37,6 +37,7 @@ parts:
       - file: notebooks/10_other_claims           # n, the rod's length, rings (Sect. V-B)
       - file: notebooks/11_grasp_selection        # where to grip (the paper's future work)
       - file: notebooks/12_benchmark              # seven Jacobians, three rods
+      - file: notebooks/13_other_simulator        # Yu et al.'s Obi rods, another simulator
 
   - caption: Back matter
     numbered: false

@@ -9,7 +9,7 @@ build:
   (``assert`` statements and nothing for the reader), and prints no
   Markdown table (myst-nb renders Markdown output as CommonMark, which has no
   tables: ``asapbook.report.Table`` renders everywhere);
-* the chapters 2-12 go further: no shown cell has a top-level
+* the chapters 2-13 go further: no shown cell has a top-level
   ``assert`` (the checks are in hidden cells right after), hidden cells
   print nothing, the first code cell installs the figure check
   (``asapbook.figures.use_book_style``), every cell that shows a figure gives it a
@@ -31,7 +31,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 #: the chapters whose every cell follows the book's conventions
-STRICT = {"02", "03", "04", "05", "06", "07", "08", "09", "10", "11", "12"}
+STRICT = {"02", "03", "04", "05", "06", "07", "08", "09", "10", "11", "12", "13"}
 #: a cell tagged so shows the reader no code (``hide-input`` only collapses it: it is shown)
 HIDDEN_TAGS = {"remove-input", "remove-cell"}
 #: calls that put something in front of the reader
