@@ -6,8 +6,9 @@ linear objects" (Aghajanzadeh et al., IROS 2022): the constant ASAP matrix A
 :func:`servo_jacobian`), the gripper Jacobian (eq. (12)) and the control laws
 (11) and (13) (:class:`ShapeController`), with simulated rods to run them on
 (:class:`ARAPRod`, :class:`ElasticRod`) and the closed loop (:func:`simulate`);
-beyond the paper, where the constant Jacobian converges (:func:`convergence_rates`,
-:func:`path_report`) and where to grip (:func:`choose_grasp`).
+beyond the paper, whether the offline law will arrive, predicted before the robot
+moves and without the rod (:func:`predict`), where the constant Jacobian converges
+(:func:`convergence_rates`, :func:`path_report`) and where to grip (:func:`choose_grasp`).
 
 A ten-line use::
 

@@ -453,8 +453,9 @@ def slice_path(
 
     With a constant model Jacobian J (eq. (9)) every command ``v = -K J^+ e`` of
     eq. (11) lies in the range of ``K J^+``, so from the start ``g0`` the grippers
-    stay on ``g = g0 + K J^+ w``, ``w`` in R^m (for a scalar gain, ``g0 + range(J^+)``). With more gripper coordinates than
-    features (``m < k``) the targets' own gripper state is in general not on it:
+    stay on ``g = g0 + K J^+ w``, ``w`` in R^m (for a scalar gain, ``g0 + range(J^+)``).
+    With more gripper coordinates than features (``m < k``) the targets' own gripper
+    state is in general not on it:
     the loop can only arrive at a state of the slice that puts the servoed nodes on
     their targets. This follows the plant along the slice while the error goes
     down the straight line ``e(t) = (1 - t) e0``, ``t`` from 0 to 1 in ``steps``

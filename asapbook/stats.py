@@ -5,7 +5,8 @@
 * :func:`mcnemar`: the exact McNemar test of two controllers on the same tasks;
 * :func:`paired_difference_interval`: a confidence interval for the difference of two
   success rates on the same tasks (Newcombe's method 10);
-* :func:`holm`: Holm's step-down adjustment of a family of p-values.
+* :func:`holm`: Holm's step-down adjustment of a family of p-values;
+* :func:`above`: the exact one-sided binomial test that a rate exceeds a given one.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.stats import binomtest, norm
 
 __all__ = [
+    "above",
     "bootstrap_median",
     "holm",
     "mcnemar",
@@ -206,3 +208,36 @@ def holm(pvalues: ArrayLike) -> NDArray[np.float64]:
         running = max(running, (m - rank) * p[i])
         adj[i] = min(1.0, running)
     return adj
+
+
+def above(successes: int, trials: int, rate: float) -> float:
+    """One-sided exact binomial p-value that the true success rate exceeds ``rate``.
+
+    The probability, were the rate exactly ``rate``, of at least ``successes`` successes
+    in ``trials``: below 0.05, the data show the rate above ``rate``; otherwise the
+    rate is "not shown to exceed" it.
+
+    Parameters
+    ----------
+    successes, trials : int
+        Counts, ``0 <= successes <= trials``, ``trials >= 1``.
+    rate : float
+        The rate to exceed, in (0, 1).
+
+    Returns
+    -------
+    float
+        The p-value.
+
+    Examples
+    --------
+    >>> round(above(10, 10, 0.5), 6)  # ten heads of ten
+    0.000977
+    """
+    if not (isinstance(trials, (int, np.integer)) and trials >= 1):
+        raise ValueError(f"trials must be a positive whole number, got {trials!r}")
+    if not (isinstance(successes, (int, np.integer)) and 0 <= successes <= trials):
+        raise ValueError(f"successes must be a whole number in [0, {trials}], got {successes!r}")
+    if not 0.0 < float(rate) < 1.0:
+        raise ValueError(f"rate must be in (0, 1), got {rate!r}")
+    return float(binomtest(int(successes), int(trials), float(rate), alternative="greater").pvalue)

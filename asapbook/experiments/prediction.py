@@ -40,10 +40,13 @@ from . import validity_map as V
 
 __all__ = [
     "GOALS",
+    "LOOP_CONFIRMS",
     "benchmark_job",
+    "goal_verdicts",
     "metrics",
     "nominal_rest",
     "plant_criterion",
+    "reason_counts",
     "validity_job",
 ]
 
@@ -232,3 +235,70 @@ def metrics(rows: Sequence[dict]) -> dict:
         "criterion_agree": int(crit.sum()),
         "vs_criterion": stats.mcnemar(hit[crit_rows], crit) if crit_rows else None,
     }
+
+
+def goal_verdicts(rows: Sequence[dict]) -> dict:
+    """The goals of :data:`GOALS` judged on ``rows`` (the test part).
+
+    Per rod (both sources pooled): the metrics, the one-sided exact test that the
+    agreement exceeds 90 % (:func:`asapbook.stats.above`), and the McNemar test against
+    "always arrives" with Holm's correction over the rods; the rod meets the goal when its
+    agreement is at least 90 % and the prediction agrees on more tasks than "always
+    arrives" with a Holm-adjusted p below ``GOALS["alpha"]``. Per law: the balanced
+    accuracy against ``GOALS["balanced_accuracy"]``.
+
+    Returns
+    -------
+    dict
+        ``{"rods": {plant: {...}}, "laws": {law: {...}}, "met": bool}``.
+    """
+    plants = sorted({r["plant"] for r in rows}, key=["arap", "elastic", "mujoco"].index)
+    rods = {p: metrics([r for r in rows if r["plant"] == p]) for p in plants}
+    adjusted = stats.holm([m["vs_always"]["p"] for m in rods.values()])
+    for m, adj in zip(rods.values(), adjusted):
+        m["p_above_goal"] = stats.above(m["agree"], m["n"], GOALS["agreement"])
+        m["p_vs_always_holm"] = float(adj)
+        better = m["vs_always"]["b10"] > m["vs_always"]["b01"] and adj < GOALS["alpha"]
+        m["met"] = bool(m["agreement"] >= GOALS["agreement"] and better)
+    laws = {}
+    for law in sorted({r["law"] for r in rows}):
+        m = metrics([r for r in rows if r["law"] == law])
+        m["met"] = bool(m["balanced_accuracy"] >= GOALS["balanced_accuracy"])
+        laws[law] = m
+    met = all(m["met"] for m in rods.values()) and all(m["met"] for m in laws.values())
+    return {"rods": rods, "laws": laws, "met": met}
+
+
+#: For each reason a prediction gives, the loop outcomes on the rod that bear it out: a
+#: predicted arrival by an arrival; the strain limit by a robot it stopped; a stall, slowness,
+#: the other branch or instability by a loop that did not arrive and was not stopped.
+LOOP_CONFIRMS = {
+    "arrives": lambda r: r["arrived"],
+    "strain": lambda r: r["blocked"],
+    "stalls": lambda r: not r["arrived"] and not r["blocked"],
+    "slow": lambda r: not r["arrived"] and not r["blocked"],
+    "branch": lambda r: not r["arrived"] and not r["blocked"],
+    "unstable": lambda r: not r["arrived"] and not r["blocked"],
+}
+
+
+def reason_counts(rows: Sequence[dict]) -> list[dict]:
+    """How often each reason is given, how often the loop bears it out
+    (:data:`LOOP_CONFIRMS`), and how often it is given on tasks where prediction and loop
+    agree on the outcome (a reason that comes with most agreements distinguishes nothing)."""
+    agreed = [
+        r for r in rows if (r["predicted"] is True) == r["arrived"] and r["predicted"] is not None
+    ]
+    out = []
+    for reason in asap.prediction.REASONS:
+        given = [r for r in rows if r["reason"] == reason]
+        confirm = LOOP_CONFIRMS.get(reason)
+        out.append(
+            {
+                "reason": reason,
+                "given": len(given),
+                "confirmed": sum(bool(confirm(r)) for r in given) if confirm else 0,
+                "of_agreements": sum(r["reason"] == reason for r in agreed) / max(len(agreed), 1),
+            }
+        )
+    return out

@@ -67,7 +67,6 @@ __all__ = [
     "goal_state",
     "make_plant",
     "map_cell",
-    "miss_reason",
     "predicts_arrival",
     "predicts_on_slice",
     "rest_shape",
@@ -284,53 +283,6 @@ def predicts_on_slice(row: dict) -> bool:
     """
     on_slice = row.get("slice_arrives")
     return bool(row["goal_rate"] > 0 if on_slice is None else on_slice)
-
-
-def miss_reason(row: dict, predicted: bool | None = None, loop: LoopSettings = LOOP) -> str | None:
-    """Why a checked case's prediction and its closed loop disagree (None if they agree).
-
-    ``predicted`` defaults to :func:`predicts_on_slice`. A case predicted to arrive
-    that failed was ``"stopped by the force limit"`` (``blocked``), or was ``"too
-    slow for the budget"`` (the rate at the target, ``goal_rate``, leaves more than
-    the tolerance of the initial error after the loop's ``steps * dt`` seconds:
-    ``initial_error * exp(-goal_rate * T) > tol``), or ``"failed otherwise"``. A
-    case predicted not to arrive that did, with a slice: ``"the slice was not
-    followed to the end"``, ``"reached, although the slice stretched the rod"`` or
-    ``"reached, although the slice ends unstable"``; without one, judged by the
-    rates at the loop's own last state, ``own_end``: ``"arrived elsewhere, stable
-    there"`` (positive: the loop ended in another state than the one that made the
-    targets, since the rates differ), ``"rate where it arrived within 0.01 of zero"``,
-    ``"too weakly unstable to grow during the run"`` (``|own_end|`` times the run's
-    duration below 1: the unstable direction grows by less than a factor e), or
-    ``"not explained by the rates"``.
-
-    Raises
-    ------
-    KeyError
-        If the row lacks a field the reason needs (a case of :func:`run_case` has them all).
-    """
-    pred = predicts_on_slice(row) if predicted is None else bool(predicted)
-    if pred == row["converged"]:
-        return None
-    if pred:
-        if row["blocked"]:
-            return "stopped by the force limit"
-        left = row["initial_error"] * np.exp(-row["goal_rate"] * loop.steps * loop.dt)
-        return "too slow for the budget" if left > loop.tol else "failed otherwise"
-    if row.get("slice_arrives") is not None:
-        if row["slice_reached"] < 1.0:
-            return "the slice was not followed to the end"
-        if row["slice_length"] > 1.0 + (loop.max_strain or np.inf):
-            return "reached, although the slice stretched the rod"
-        return "reached, although the slice ends unstable"
-    end = row["own_end"]
-    if end > 0:
-        return "arrived elsewhere, stable there"
-    if abs(end) < 0.01:
-        return "rate where it arrived within 0.01 of zero"
-    if abs(end) * row["steps"] * loop.dt < 1.0:
-        return "too weakly unstable to grow during the run"
-    return "not explained by the rates"
 
 
 @dataclass(frozen=True)

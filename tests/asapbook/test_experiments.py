@@ -168,47 +168,6 @@ def test_evaluate_runs_the_four_grasps(grasp_tasks):
     assert out["chosen"] is None or not set(out["chosen"]) & set(t.servoed)
 
 
-def test_miss_reason_sorts_each_kind_of_disagreement():
-    loop = V.LOOP  # 2000 steps of 0.1 s, 1 mm, 2 % strain
-    base = dict(
-        goal_rate=0.5, converged=True, blocked=False, slice_arrives=None, steps=50, own_end=0.4
-    )
-    assert V.miss_reason(base) is None  # predicted and reached
-    failed = {**base, "converged": False, "initial_error": 0.1}
-    assert V.miss_reason({**failed, "blocked": True}) == "stopped by the force limit"
-    # 0.1 m * exp(-0.01 * 200) = 13.5 mm left after the budget: too slow; at 0.5 1/s nothing
-    assert V.miss_reason({**failed, "goal_rate": 0.01}) == "too slow for the budget"
-    assert V.miss_reason(failed) == "failed otherwise"
-    assert V.miss_reason({**failed, "goal_rate": 0.03}, loop=loop.replace(steps=20000)) == (
-        "failed otherwise"
-    )
-    sliced = dict(base, goal_rate=0.5, slice_arrives=False, slice_reached=1.0, slice_length=1.0)
-    assert (
-        V.miss_reason({**sliced, "slice_reached": 0.9}) == "the slice was not followed to the end"
-    )
-    assert V.miss_reason({**sliced, "slice_length": 1.05}) == (
-        "reached, although the slice stretched the rod"
-    )
-    assert V.miss_reason(sliced) == "reached, although the slice ends unstable"
-    unstable = {**base, "goal_rate": -0.3}
-    assert V.miss_reason({**unstable, "own_end": 0.2}) == "arrived elsewhere, stable there"
-    assert V.miss_reason({**unstable, "own_end": -0.005}) == (
-        "rate where it arrived within 0.01 of zero"
-    )
-    # -0.05 1/s over 5 s grows by exp(0.25); over 500 s by exp(25)
-    assert V.miss_reason({**unstable, "own_end": -0.05}) == (
-        "too weakly unstable to grow during the run"
-    )
-    assert V.miss_reason({**unstable, "own_end": -0.05, "steps": 5000}) == (
-        "not explained by the rates"
-    )
-    # the prediction can be another criterion's
-    assert V.miss_reason(base, predicted=False) is not None
-    assert V.miss_reason(unstable, predicted=True) is None
-    with pytest.raises(KeyError):
-        V.miss_reason({k: v for k, v in unstable.items() if k != "own_end"})
-
-
 def test_slice_of_a_case_only_where_it_has_one():
     rest = V.rest_shape("ends")
     one = asap.ShapeController(rest, [5], V.SETUPS["ends"].rig)

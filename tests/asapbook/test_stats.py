@@ -103,3 +103,18 @@ def test_paired_difference_interval_edges():
         paired_difference_interval([True, False], [True])
     with pytest.raises(ValueError, match="paired"):
         paired_difference_interval([], [])
+
+
+def test_above_is_the_binomial_tail():
+    from math import comb
+
+    from asapbook.stats import above
+
+    # P(X >= 9 | n = 10, p = 0.9) = 10 * 0.9^9 * 0.1 + 0.9^10, summed by hand
+    expected = comb(10, 9) * 0.9**9 * 0.1 + 0.9**10
+    assert above(9, 10, 0.9) == pytest.approx(expected, rel=1e-12)
+    assert above(0, 10, 0.3) == pytest.approx(1.0)
+    assert above(200, 200, 0.9) < 1e-9
+    for bad in [(11, 10, 0.5), (5, 0, 0.5), (5, 10, 1.0), (2.5, 10, 0.5)]:
+        with pytest.raises(ValueError):
+            above(*bad)
