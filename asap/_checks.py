@@ -7,14 +7,26 @@ boundary; private functions take validated arrays.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 
-def _plain_array(x: object, name: str, what: str = "numbers") -> np.ndarray:
-    """``x`` as a fresh float ndarray; complex values and masked arrays are refused."""
+def as_real_array(x: object, name: str, what: str = "numbers") -> NDArray[np.float64]:
+    """``x`` as a fresh float ndarray (the one check for a real array).
+
+    Complex values (even with a zero imaginary part), masked arrays, strings, dates,
+    ragged or nested objects and sparse matrices are refused with a ValueError
+    naming ``name``; nothing is cast with a warning.
+    NaN and infinity are kept (see :func:`as_array` for a finite array).
+    """
+    if sp.issparse(x):
+        raise ValueError(
+            f"{name} is a sparse matrix; give a dense array of {what} (its .toarray())"
+        )
     if isinstance(x, np.ma.MaskedArray):
         raise ValueError(
             f"{name} is a masked array; fill or drop the masked entries first "
@@ -28,12 +40,21 @@ def _plain_array(x: object, name: str, what: str = "numbers") -> np.ndarray:
         raise ValueError(f"{name} must be an array of {what}, got {type(x).__name__}") from exc
     if np.iscomplexobj(raw):
         raise ValueError(f"{name} has complex entries; positions and gains are real numbers")
-    if raw.dtype == object or raw.dtype.kind in "USV":
-        raise ValueError(f"{name} must be an array of {what}, got {x!r}")
+    if raw.dtype == object or raw.dtype.kind in "USVMm":
+        raise ValueError(f"{name} must be an array of {what}, got {_short(x)}")
     try:
         return np.array(raw, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be an array of {what}, got {type(x).__name__}") from exc
+
+
+_plain_array = as_real_array  # the name the modules used first
+
+
+def _short(x: object, limit: int = 80) -> str:
+    """``repr(x)``, cut to ``limit`` characters (a message must stay a sentence)."""
+    text = repr(x)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def as_array(x: object, name: str) -> NDArray[np.float64]:
@@ -84,6 +105,7 @@ def as_rest(rest: object, closed: bool = False) -> NDArray[np.float64]:
     The zero-length test is relative to the rest shape's own size (its
     longest segment), so it does not depend on units or on where the rod is.
     """
+    closed = as_flag(closed, "closed")
     c = as_points(rest, "rest shape", min_nodes=3)
     seg = np.diff(c, axis=0, append=c[:1]) if closed else np.diff(c, axis=0)
     lengths = np.hypot(seg[:, 0], seg[:, 1])
@@ -136,23 +158,75 @@ def as_optional_positive(x: object, name: str) -> float | None:
 
 
 def as_flag(x: object, name: str) -> bool:
-    """``x`` as a bool; anything but a bool (or numpy bool) is refused with a ValueError."""
+    """``x`` as a bool (the one check for a flag).
+
+    Only ``True``, ``False`` and NumPy's bools (also as a 0-d array) are flags: a
+    string such as ``"False"``, a number or ``None`` is refused with a ValueError,
+    never read by its truthiness.
+    """
+    if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype == bool:
+        x = x.item()
     if not isinstance(x, (bool, np.bool_)):
-        raise ValueError(f"{name} must be True or False, got {x!r}")
+        raise ValueError(f"{name} must be True or False, got {_short(x)}")
     return bool(x)
 
 
-def as_count(x: object, name: str, minimum: int = 0) -> int:
-    """An integer >= ``minimum``; floats are refused rather than truncated."""
+def as_count(x: object, name: str, minimum: int = 0, maximum: int | None = None) -> int:
+    """An integer in ``[minimum, maximum]`` (the one check for an integer).
+
+    Python and NumPy integers (also as a 0-d integer array) are accepted; bools,
+    floats (even integral ones: they are refused rather than truncated), strings
+    and anything else are refused with a ValueError naming ``name``.
+    """
+    if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "iu":
+        x = x.item()
     if isinstance(x, (bool, np.bool_)):
         raise ValueError(f"{name} must be an integer, got {x!r}")
     if isinstance(x, (float, np.floating)):
         raise ValueError(f"{name} must be a whole number (an int), got {x!r}")
     if not isinstance(x, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {type(x).__name__} {x!r}")
+        raise ValueError(f"{name} must be an integer, got {type(x).__name__} {_short(x)}")
     if x < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {x}")
+    if maximum is not None and x > maximum:
+        raise ValueError(f"{name} must be <= {maximum}, got {x}")
     return int(x)
+
+
+def as_optional_count(x: object, name: str, minimum: int = 0) -> int | None:
+    """``None`` or an integer >= ``minimum`` (:func:`as_count`)."""
+    return None if x is None else as_count(x, name, minimum)
+
+
+def as_choice(x: object, name: str, choices: Sequence[str]) -> str:
+    """One of the names ``choices``; anything else is refused with the list of them."""
+    if not isinstance(x, str) or x not in choices:
+        raise ValueError(f"unknown {name} {_short(x)}: use one of {', '.join(map(repr, choices))}")
+    return x
+
+
+def as_names(x: object, name: str, choices: Sequence[str]) -> tuple[str, ...]:
+    """A non-empty sequence of distinct names out of ``choices``, as a tuple.
+
+    A bare string is refused (it would be read letter by letter), as are unknown
+    and repeated names.
+    """
+    if isinstance(x, (str, bytes)):
+        raise ValueError(
+            f"{name} must be a list of names, got the string {x!r} (write [{x!r}] for one)"
+        )
+    try:
+        names = list(x)  # type: ignore[call-overload]
+    except TypeError as exc:
+        raise ValueError(f"{name} must be a list of names, got {_short(x)}") from exc
+    if not names:
+        raise ValueError(f"{name} is empty: give at least one of {', '.join(choices)}")
+    for v in names:
+        as_choice(v, f"name in {name}", choices)
+    repeated = sorted({v for v in names if names.count(v) > 1})
+    if repeated:
+        raise ValueError(f"{name} lists {', '.join(repeated)} more than once")
+    return tuple(names)
 
 
 def as_nodes(nodes: object, name: str, n: int, allow_empty: bool = False) -> list[int]:
@@ -242,3 +316,136 @@ def as_gain(gain: object, size: int, what: str) -> NDArray[np.float64]:
             "the gain matrix must be positive definite (its symmetric part has an eigenvalue <= 0)"
         )
     return g
+
+
+# -- what an object keeps: read-only arrays, fixed and checked settings ----------------------
+
+_READ_ONLY_KEY = "__read_only__"
+
+
+def _is_read_only(v: object) -> bool:
+    if isinstance(v, np.ndarray):
+        return not v.flags.writeable
+    if sp.issparse(v):
+        data = getattr(v, "data", None)
+        return isinstance(data, np.ndarray) and not data.flags.writeable
+    return False
+
+
+def _freeze_copy(v: object) -> None:
+    """Mark an array (or a sparse matrix's arrays) read-only again, in place."""
+    if isinstance(v, np.ndarray):
+        v.flags.writeable = False
+    elif sp.issparse(v):
+        for name in ("data", "indices", "indptr", "row", "col", "offsets"):
+            arr = getattr(v, name, None)
+            if isinstance(arr, np.ndarray):
+                arr.flags.writeable = False
+
+
+def _get_state(self: Any) -> dict[str, Any]:
+    state = dict(self.__dict__)
+    state[_READ_ONLY_KEY] = tuple(k for k, v in self.__dict__.items() if _is_read_only(v))
+    return state
+
+
+def _set_state(self: Any, state: dict[str, Any]) -> None:
+    state = dict(state)
+    for key in state.pop(_READ_ONLY_KEY, ()):
+        _freeze_copy(state[key])
+    self.__dict__.update(state)
+
+
+def keeps_read_only(cls: type) -> type:
+    """Class decorator: copies of an object (``copy.copy``, ``copy.deepcopy``, pickle) keep its promises.
+
+    NumPy gives every copy of an array a writeable flag, so a deep copy or a pickle
+    round trip would turn the read-only arrays an object keeps (a rest shape, a
+    gain, a constant Jacobian) writeable again, and a later ``gain *= 10`` would
+    change some of what was built from it but not the rest. The state of an object
+    of a decorated class lists the attributes that were read-only, and a copy marks
+    them read-only again (dense arrays, and the arrays of a sparse matrix). The
+    class keeps its bases; subclasses inherit the two methods.
+    """
+    cls.__getstate__ = _get_state
+    cls.__setstate__ = _set_state
+    return cls
+
+
+class FixedSetting(AttributeError, ValueError):
+    """A setting fixed at construction was assigned again: what depends on it was built from it."""
+
+
+_UNSET = object()
+
+
+class Fixed:
+    """A public attribute set once, at construction; assigning it again is refused.
+
+    For a value that other parts of the object were built from (a stiffness baked
+    into a compiled model, a rest shape a matrix was assembled from): changing it
+    afterwards would silently change nothing, or only some of it. The refusal is a
+    :class:`FixedSetting`, an ``AttributeError`` that is also a ``ValueError``.
+
+    Parameters
+    ----------
+    why : str
+        What was built from it (ends the refusal's sentence).
+    default : object, optional
+        The value read before the constructor sets it (else an AttributeError).
+    """
+
+    def __init__(self, why: str, default: object = _UNSET) -> None:
+        self.why, self.default = why, default
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name, self.key = name, f"_{name}_"
+
+    def __get__(self, obj: object, objtype: type | None = None) -> Any:
+        if obj is None:
+            return self
+        try:
+            return obj.__dict__[self.key]
+        except KeyError:
+            if self.default is not _UNSET:
+                return self.default
+            raise AttributeError(
+                f"{type(obj).__name__} has no {self.name} yet (it is set by its constructor)"
+            ) from None
+
+    def __set__(self, obj: object, value: object) -> None:
+        if self.key in obj.__dict__:
+            cls = type(obj).__name__
+            raise FixedSetting(
+                f"{cls}.{self.name} is fixed at construction ({self.why}): build a new "
+                f"{cls} with the {self.name} you want"
+            )
+        obj.__dict__[self.key] = value
+
+
+class Checked:
+    """A public setting validated every time it is set, so that a change applies.
+
+    The object reads the setting where it uses it (a tolerance at the next solve);
+    ``check(value, name)`` returns the validated value or raises a ValueError
+    naming the setting.
+    """
+
+    def __init__(self, check: Callable[[object, str], object]) -> None:
+        self.check = check
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name, self.key = name, f"_{name}_"
+
+    def __get__(self, obj: object, objtype: type | None = None) -> Any:
+        if obj is None:
+            return self
+        try:
+            return obj.__dict__[self.key]
+        except KeyError:
+            raise AttributeError(
+                f"{type(obj).__name__} has no {self.name} yet (it is set by its constructor)"
+            ) from None
+
+    def __set__(self, obj: object, value: object) -> None:
+        obj.__dict__[self.key] = self.check(value, f"{type(obj).__name__}.{self.name}")

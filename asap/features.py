@@ -19,7 +19,15 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import _plain_array, as_array, as_points, frozen
+from ._checks import (
+    Fixed,
+    _plain_array,
+    as_array,
+    as_count,
+    as_points,
+    frozen,
+    keeps_read_only,
+)
 from .geometry import point_pose, wrap_angle
 from .jacobian import point_pose_jacobian
 
@@ -51,12 +59,19 @@ class Feature(Protocol):
 
 
 class Positions:
-    """The servoed nodes' positions: eq. (10), ``e_s = q_s - q_sd`` (flattened)."""
+    """The servoed nodes' positions: eq. (10), ``e_s = q_s - q_sd`` (flattened).
+
+    Parameters
+    ----------
+    n_servoed : int
+        Number of servoed nodes, at least 1 (fixed at construction).
+    """
 
     kind = "position"
+    n_servoed = Fixed("the error's size follows it")
 
     def __init__(self, n_servoed: int) -> None:
-        self.n_servoed = int(n_servoed)
+        self.n_servoed = as_count(n_servoed, "n_servoed (the number of servoed nodes)", minimum=1)
 
     @property
     def size(self) -> int:
@@ -75,6 +90,7 @@ class Positions:
         return np.array(q_s, dtype=float)
 
 
+@keeps_read_only
 class Points:
     """Points ``W q_s`` that are fixed linear combinations of the servoed nodes.
 
@@ -84,12 +100,17 @@ class Points:
     Parameters
     ----------
     weights : array_like
-        ``(p, n_s)`` matrix W, one row per point, no row all zero.
+        ``(p, n_s)`` matrix W, one row per point, no row all zero (kept read-only,
+        fixed at construction: the Jacobian is built from it).
+    n_servoed : int
+        Number of servoed nodes (the columns of W).
     """
 
     kind = "position"
+    weights = Fixed("the feature's Jacobian W kron I_2 was built from it")
 
     def __init__(self, weights: ArrayLike, n_servoed: int) -> None:
+        n_servoed = as_count(n_servoed, "n_servoed (the number of servoed nodes)", minimum=1)
         try:
             W = as_array(weights, "weights")
         except ValueError as exc:

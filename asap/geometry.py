@@ -13,7 +13,15 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import _plain_array, as_finite_number, as_points, as_positive
+from ._checks import (
+    _plain_array,
+    as_count,
+    as_finite_number,
+    as_flag,
+    as_points,
+    as_positive,
+    as_rest,
+)
 
 __all__ = [
     "S",
@@ -82,7 +90,7 @@ def straight_rod(
     n = _node_count(n)
     length = as_positive(length, "length")
     angle = as_finite_number(angle, "angle")
-    o = as_points(np.asarray(origin, dtype=float).reshape(1, -1), "origin", n=1)[0]
+    o = as_points(origin, "origin (the position of node 0)", n=1)[0]
     t = np.linspace(0.0, length, n)
     return o + t[:, None] * np.array([np.cos(angle), np.sin(angle)])
 
@@ -181,7 +189,9 @@ def imperfect_rest(rest: ArrayLike, amplitude: float = 1e-6, seed: int = 0) -> N
     straight one pushed end to end sits on a pitchfork, and the side it
     buckles to would be picked by round-off, which differs between CPUs. A
     micrometre of imperfection without symmetry has a component along every
-    buckling mode and picks the side instead, far above round-off.
+    buckling mode and picks the side instead, far above round-off. Where the rod
+    folds back on itself (a node's two neighbours at one place), the node moves
+    along the normal of the edge before it.
 
     Parameters
     ----------
@@ -196,15 +206,33 @@ def imperfect_rest(rest: ArrayLike, amplitude: float = 1e-6, seed: int = 0) -> N
     -------
     numpy.ndarray
         ``(n, 2)`` perturbed rest shape (a copy).
+
+    Raises
+    ------
+    ValueError
+        If ``rest`` is not finite ``(n, 2)`` points, two consecutive nodes are at one
+        place, ``amplitude`` is negative or not finite, or ``seed`` is not a whole
+        number >= 0.
     """
     q = as_points(rest, "rest")
     amplitude = as_finite_number(amplitude, "amplitude")
     if amplitude < 0:
         raise ValueError(f"amplitude must be finite and >= 0, got {amplitude}")
+    seed = as_count(seed, "seed")
+    if len(q) >= 3:
+        as_rest(q)  # consecutive nodes distinct: every node has a direction along the rod
     if len(q) < 3 or amplitude == 0:
         return q.copy()
     t = np.gradient(q, axis=0)
-    normal = np.c_[-t[:, 1], t[:, 0]] / np.hypot(t[:, 0], t[:, 1])[:, None]
+    size = np.hypot(t[:, 0], t[:, 1])
+    # where the rod folds back on itself (its two neighbours at one place) the central
+    # difference vanishes: the normal is then that of the edge before the node
+    edge = np.diff(q, axis=0)
+    fold = size <= 1e-9 * np.hypot(*np.vstack([edge[:1], edge]).T)
+    if fold.any():
+        t[fold] = np.vstack([edge[:1], edge])[fold]
+        size = np.hypot(t[:, 0], t[:, 1])
+    normal = np.c_[-t[:, 1], t[:, 0]] / size[:, None]
     offset = np.random.default_rng(seed).standard_normal(len(q))
     offset[[0, -1]] = 0.0
     return q + amplitude * offset[:, None] * normal
@@ -227,7 +255,7 @@ def triads(n: int, closed: bool = False) -> NDArray[np.int_]:
         ``(m, 3)`` integer array, one triad per row.
     """
     n = _node_count(n)
-    m = n if closed else n - 2
+    m = n if as_flag(closed, "closed") else n - 2
     k = np.arange(m)
     return np.stack([k, (k + 1) % n, (k + 2) % n], axis=1)
 
@@ -253,7 +281,7 @@ def rod_length(q: ArrayLike, closed: bool = False) -> float:
     float
         The length [m].
     """
-    return _polyline_length(as_points(q, "shape q", min_nodes=2), closed)
+    return _polyline_length(as_points(q, "shape q", min_nodes=2), as_flag(closed, "closed"))
 
 
 def _polyline_length(x: NDArray[np.float64], closed: bool) -> float:
@@ -290,7 +318,7 @@ def edge_strain(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> float:
     """
     c = as_points(rest, "rest", min_nodes=2)
     x = as_points(q, "shape q", n=len(c))
-    if closed:
+    if as_flag(closed, "closed"):
         e, e0 = np.diff(x, axis=0, append=x[:1]), np.diff(c, axis=0, append=c[:1])
     else:
         e, e0 = np.diff(x, axis=0), np.diff(c, axis=0)
@@ -417,7 +445,7 @@ def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
 
 
 def _fractional(at: ArrayLike, n: int) -> tuple[NDArray[np.int_], NDArray[np.float64]]:
-    a = np.atleast_1d(np.asarray(at, dtype=float))
+    a = np.atleast_1d(_plain_array(at, "the points' positions (fractional node indices)"))
     if a.ndim != 1 or a.size == 0:
         raise ValueError(
             f"give the points' positions as a non-empty list of fractional node indices, got {at!r}"

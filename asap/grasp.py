@@ -29,13 +29,14 @@ to arrive soonest wins.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_count, as_nodes, as_points, as_positive, as_rest
+from ._checks import as_choice, as_count, as_flag, as_nodes, as_points, as_positive, as_rest
 from .control import ShapeController
 from .geometry import edge_strain
 from .jacobian import servo_jacobian
@@ -47,6 +48,7 @@ from .rig import Rig
 from .validity import path_report, plant_jacobian
 
 __all__ = [
+    "MAX_CANDIDATES",
     "MAX_STRAIN",
     "REACH_TOL",
     "GraspScore",
@@ -61,6 +63,10 @@ REACH_TOL = 1e-4
 #: A grasp whose model reaches the targets only by straining an edge by more than this is unusable
 #: by default (the loops of this package limit the rod's strain to 2 %).
 MAX_STRAIN = 0.02
+#: Most candidate grasps :func:`choose_grasp` scores by default (its coarse candidates and
+#: the neighbours of the best ones together): each costs a few solves of the model rod, so
+#: a search beyond it is refused up front, with the count, rather than left to run for hours.
+MAX_CANDIDATES = 500
 
 
 @dataclass(frozen=True)
@@ -100,6 +106,29 @@ def _candidates(
         for combo in itertools.combinations(pairs, count):
             if len({k for p in combo for k in p}) == 2 * count:
                 yield Rig(grippers=combo, anchored=anchored)
+
+
+def _candidate_count(
+    n: int, servoed: list[int], kind: str, count: int, anchored, stride: int, cap: int
+) -> int:
+    """How many grasps :func:`_candidates` yields, without building them; for pose grippers
+    counted up to ``cap + 1`` at most (enough to tell whether there are more than ``cap``)."""
+    taken = set(servoed) | set(anchored)
+    if kind == "position":
+        nodes = [i for i in range(0, n, stride) if i not in taken]
+        if n - 1 not in nodes and n - 1 not in taken:
+            nodes.append(n - 1)
+        return math.comb(len(nodes), count)
+    pairs = [(i, i + 1) for i in range(0, n - 1, stride) if i not in taken and i + 1 not in taken]
+    if (n - 2, n - 1) not in pairs and not ({n - 2, n - 1} & taken):
+        pairs.append((n - 2, n - 1))
+    # pairs sharing a node are skipped: count the disjoint choices, no further than cap + 1
+    disjoint = (
+        c
+        for c in itertools.combinations(pairs, count)
+        if len({k for p in c for k in p}) == 2 * count
+    )
+    return sum(1 for _ in itertools.islice(disjoint, cap + 1))
 
 
 def _asap_reach(model: ASAPModel, rig: Rig, servoed: list[int], targets: NDArray[np.float64], rest):
@@ -183,6 +212,7 @@ def score_grasps(
     points: int = 21,
     max_strain: float = MAX_STRAIN,
     model: str | ModelRod = "elastic",
+    _progress: Callable[[int, int], None] | None = None,
 ) -> list[GraspScore]:
     """Score candidate grasps for a task, offline (see the module docstring).
 
@@ -217,12 +247,25 @@ def score_grasps(
     points = as_count(points, "points", minimum=2)
     max_strain = as_positive(max_strain, "max_strain")
     rod = _model_rod(model)
+    if isinstance(candidates, (str, bytes, Rig)):
+        raise ValueError(
+            f"candidates must be a list of asap.Rig grasps, got {type(candidates).__name__}"
+        )
+    candidates = list(candidates)
+    for k, r in enumerate(candidates):
+        if not isinstance(r, Rig):
+            raise ValueError(
+                f"candidate {k} must be an asap.Rig (e.g. asap.Rig(gripped=(0, 19))), got "
+                f"{type(r).__name__} {r!r:.60}"
+            )
     models: dict[bool, ASAPModel] = {}
     out = []
-    for rig in candidates:
+    for k, rig in enumerate(candidates):
         cc = rig.check(c, servoed=sv)
         asap_model = models.setdefault(rig.closed, ASAPModel(cc, rig.closed))
         out.append(_score(cc, rig, sv, tg, asap_model, iterations, points, max_strain, rod))
+        if _progress is not None:
+            _progress(k + 1, len(candidates))
     out.sort(key=lambda g: (-g.score, g.residual))
     return out
 
@@ -311,6 +354,8 @@ def choose_grasp(
     max_strain: float = MAX_STRAIN,
     model: str | ModelRod = "elastic",
     settings: LoopSettings | None = PREDICT_LOOP,
+    max_candidates: int = MAX_CANDIDATES,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> Rig:
     """Choose where to grip for a shape-servoing task, offline (the paper's future work).
 
@@ -352,6 +397,15 @@ def choose_grasp(
     settings : LoopSettings or None, optional
         The robot's loop the ``keep`` best-scored grasps are predicted with
         (:func:`predict_grasps`); ``None`` skips the prediction (the best score wins).
+    max_candidates : int, optional
+        The most grasps the search may score (:data:`MAX_CANDIDATES`): the default
+        candidates, plus at most ``keep (2 (stride // 2) + 1) ** count`` neighbours
+        of the best ones, are counted before anything is scored, and a search that
+        would score more is refused with the count (fewer grippers, a larger
+        ``stride`` or explicit ``candidates`` make it smaller).
+    progress : callable, optional
+        ``progress(stage, done, total)`` after each grasp scored (``stage`` is
+        ``"coarse"`` or ``"refine"``), e.g. to show how far a long search is.
 
     Returns
     -------
@@ -364,7 +418,8 @@ def choose_grasp(
     Raises
     ------
     ValueError
-        For bad input, or if no candidate's model settles at all.
+        For bad input, if the search would score more than ``max_candidates``
+        grasps, or if no candidate's model settles at all.
 
     Notes
     -----
@@ -384,13 +439,18 @@ def choose_grasp(
     >>> chosen.law
     11
     """
+    closed = as_flag(closed, "closed")
     c = as_rest(rest, closed)
     sv = as_nodes(servoed, "servoed", len(c))
-    if kind not in ("position", "pose"):
-        raise ValueError(f"kind must be 'position' or 'pose', got {kind!r}")
+    kind = as_choice(kind, "gripper kind", ("position", "pose"))
     count = as_count(count, "count", minimum=1)
     stride = as_count(stride, "stride", minimum=1)
     keep = as_count(keep, "keep", minimum=1)
+    max_candidates = as_count(max_candidates, "max_candidates", minimum=1)
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress must be a function or None, got {type(progress).__name__}")
+    as_points(targets, "targets", n=len(sv))
+    max_strain = as_positive(max_strain, "max_strain")
     if settings is not None and not isinstance(settings, LoopSettings):
         raise ValueError(
             f"settings must be an asap.LoopSettings or None, got {type(settings).__name__}"
@@ -399,10 +459,53 @@ def choose_grasp(
     anch = tuple(as_nodes(anchored, "anchored", len(c), allow_empty=True))
     candidates_given = candidates
     if candidates is None:
+        coarse_count = _candidate_count(len(c), sv, kind, count, anch, stride, max_candidates)
+        refine_bound = keep * (2 * (stride // 2) + 1) ** count if stride > 1 else 0
+        if coarse_count + refine_bound > max_candidates:
+            capped = kind == "pose" and coarse_count > max_candidates  # counted up to the cap
+            total = (
+                f"more than {max_candidates}" if capped else f"up to {coarse_count + refine_bound}"
+            )
+            coarse = f"more than {max_candidates}" if capped else f"{coarse_count}"
+            raise ValueError(
+                f"choose_grasp would score {total} grasps ({coarse} candidates of {count} {kind} "
+                f"gripper(s) every {stride} node(s) of the {len(c)}, and up to {refine_bound} "
+                f"neighbours of the best {keep}), more than max_candidates = {max_candidates}: "
+                "each costs several solves of the model rod. Use fewer grippers, a larger stride "
+                "or a smaller keep, give the candidates, or raise max_candidates"
+            )
         candidates = [
             r if not closed else Rig(r.gripped, r.grippers, r.anchored, closed=True)
             for r in _candidates(len(c), sv, kind, count, anch, stride)
         ]
+    else:
+        if isinstance(candidates, (str, bytes, Rig)):
+            raise ValueError(
+                "candidates must be a list of asap.Rig grasps, got "
+                f"{type(candidates).__name__}: wrap a single grasp in a list"
+            )
+        try:
+            candidates = list(candidates)
+        except TypeError as exc:
+            raise ValueError(
+                f"candidates must be a list of asap.Rig grasps, got {type(candidates).__name__}"
+            ) from exc
+        for k, r in enumerate(candidates):
+            if not isinstance(r, Rig):
+                raise ValueError(
+                    f"candidate {k} must be an asap.Rig (e.g. asap.Rig(gripped=(0, 19))), got "
+                    f"{type(r).__name__} {r!r:.60}"
+                )
+            if r.closed != closed:
+                raise ValueError(
+                    f"candidate {k} is for {'a ring' if r.closed else 'an open rod'} but "
+                    f"closed={closed}: a grasp of the same rod"
+                )
+        if len(candidates) > max_candidates:
+            raise ValueError(
+                f"{len(candidates)} candidates given, more than max_candidates = "
+                f"{max_candidates}: give fewer or raise max_candidates"
+            )
 
     def usable(rs):
         out = []
@@ -419,8 +522,9 @@ def choose_grasp(
         raise ValueError("no candidate grasp pins the rod without holding a servoed node")
     # coarse: every candidate, a short Gauss-Newton and a short path
     coarse = score_grasps(
-        c, sv, targets, cands, iterations=5, points=6, max_strain=max_strain, model=rod
-    )
+        c, sv, targets, cands, iterations=5, points=6, max_strain=max_strain, model=rod,
+        _progress=None if progress is None else (lambda i, k: progress("coarse", i, k)),
+    )  # fmt: skip
     # refine: the best few and their neighbours (nodes moved by up to `stride // 2`), in full
     seen = {g.rig for g in coarse}
     pool = {g.rig for g in coarse[:keep]}
@@ -432,6 +536,7 @@ def choose_grasp(
     scores = score_grasps(
         c, sv, targets, sorted(pool, key=repr), iterations=12, points=21,
         max_strain=max_strain, model=rod,
+        _progress=None if progress is None else (lambda i, k: progress("refine", i, k)),
     )  # fmt: skip
     best = scores[0]  # reachable ones by their worst rate, then the others by residual
     if not np.isfinite(best.residual):

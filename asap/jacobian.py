@@ -17,7 +17,16 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_array, as_finite_number, as_nodes, as_points, as_positive, disjoint, dofs
+from ._checks import (
+    as_array,
+    as_finite_number,
+    as_nodes,
+    as_points,
+    as_positive,
+    as_real_array,
+    disjoint,
+    dofs,
+)
 from .model import ASAPModel, unpinned_message
 
 __all__ = [
@@ -60,9 +69,14 @@ _gbtrf, _gbtrs = la.get_lapack_funcs(("gbtrf", "gbtrs"), dtype=np.float64)
 
 def _square_sparse(A) -> sp.csc_matrix:
     if sp.issparse(A):
+        if A.dtype.kind not in "biuf":
+            raise ValueError(
+                f"A must be a real matrix, got a sparse matrix of {A.dtype} entries "
+                "(an energy Hessian has real entries; complex ones are not cast)"
+            )
         M = sp.csc_matrix(A, dtype=float)
     else:
-        M = np.asarray(A, dtype=float)
+        M = as_real_array(A, "A (the matrix playing the role of the ASAP matrix)")
         if M.ndim != 2:
             raise ValueError(f"A must be a square matrix, got an array of shape {M.shape}")
         M = sp.csc_matrix(M)
@@ -392,6 +406,102 @@ def _node_rank(n: int, closed: bool) -> np.ndarray:
     return rank
 
 
+class _FactorSystem:
+    """The banded augmented system of eq. (9) through the factor ``A = -D^T D``, factored once.
+
+    See :func:`_from_factor`. ``B`` holds the right-hand sides ``-D_g`` (one column
+    per touched gripped coordinate), ``srows`` the rows of the servoed coordinates
+    in the solve order; :meth:`apply` maps a motion of the gripped coordinates to
+    the motion of the servoed ones with one banded solve, in O(n) memory.
+    """
+
+    def __init__(self, D: sp.coo_matrix, g, s, n: int, closed: bool = False) -> None:
+        mm = D.shape[0]
+        known = np.zeros(2 * n, dtype=bool)
+        known[g] = True
+        kept = np.zeros(mm, dtype=bool)
+        kept[D.row[~known[D.col]]] = True  # residual rows that depend on an unknown coordinate
+        isg = known[D.col] & kept[D.row]
+        rank = _node_rank(n, closed)
+        # order: residual rows of triad k sit beside the coordinates of its middle node
+        res = np.arange(mm)
+        mid = (res // 2 + 1) % n
+        coord = np.arange(2 * n)
+        key = np.concatenate(
+            [2 * (2 * rank[mid] + res % 2) + 1, 2 * (2 * rank[coord // 2] + coord % 2)]
+        )
+        unknown = np.concatenate([kept, ~known])
+        order = np.flatnonzero(unknown)[np.argsort(key[unknown], kind="stable")]
+        pos = np.full(mm + 2 * n, -1)
+        pos[order] = np.arange(order.size)
+        size = order.size
+        inner = ~known[D.col]
+        r, col, v = D.row[inner], D.col[inner], D.data[inner]
+        alpha = 1.0 / n**2
+        rows = np.flatnonzero(kept)
+        I = np.concatenate([pos[rows], pos[r], pos[mm + col]])
+        J = np.concatenate([pos[rows], pos[mm + col], pos[r]])
+        V = np.concatenate([np.full(rows.size, alpha), v, v])
+        colmap = np.full(2 * n, -1)
+        colmap[g] = np.arange(g.size)
+        self.ng, self.ns, self.size = g.size, s.size, size
+        self.touched = np.unique(colmap[D.col[isg]])  # gripped coordinates with a non-zero column
+        self.empty = not self.touched.size or not s.size
+        if self.empty:
+            return
+        # B: the right-hand sides -D_g, one column per touched gripped coordinate
+        local = np.full(g.size, -1)
+        local[self.touched] = np.arange(self.touched.size)
+        self.B = sp.csc_matrix(
+            (-D.data[isg], (pos[D.row[isg]], local[colmap[D.col[isg]]])),
+            shape=(size, self.touched.size),
+        )
+        self.lower, self.upper = int(np.max(I - J)), int(np.max(J - I))
+        ab = np.zeros((2 * self.lower + self.upper + 1, size))
+        ab[self.lower + self.upper + I - J, J] = V
+        self.lu, self.piv, info = _gbtrf(ab, self.lower, self.upper, overwrite_ab=1)
+        if info != 0:
+            raise ValueError(unpinned_message(g.size // 2))
+        self.srows = pos[mm + s]
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """The banded solve for right-hand sides ``rhs`` ``(size, k)`` (Fortran order)."""
+        X, info = _gbtrs(self.lu, self.lower, self.upper, rhs, self.piv, overwrite_b=1)
+        if info != 0:  # pragma: no cover - only for malformed arguments
+            raise ValueError(unpinned_message(self.ng // 2))
+        return X
+
+    def jacobian(self) -> np.ndarray:
+        """The dense ``(n_s, n_g)`` Jacobian, right-hand sides in blocks of RHS_BLOCK_BYTES."""
+        out = np.zeros((self.ns, self.ng))
+        if self.empty:
+            return out
+        touched, B, srows, size = self.touched, self.B, self.srows, self.size
+        transposed = self.ns < touched.size and touched.size > TRANSPOSE_ABOVE
+        cols = self.ns if transposed else touched.size
+        block = max(1, min(cols, RHS_BLOCK_BYTES // (8 * size)))
+        for start in range(0, cols, block):
+            stop = min(start + block, cols)
+            if transposed:  # K is symmetric: Y = K^-1 E_s, J = Y^T B
+                rhs = np.zeros((size, stop - start), order="F")
+                rhs[srows[start:stop], np.arange(stop - start)] = 1.0
+            else:
+                rhs = B[:, start:stop].toarray(order="F")
+            X = self.solve(rhs)
+            if transposed:
+                out[start:stop, touched] = (B.T @ X).T
+            else:
+                out[:, touched[start:stop]] = X[srows]
+        return out
+
+    def apply(self, motion: np.ndarray) -> np.ndarray:
+        """``J @ motion`` for a motion ``(n_g,)`` of the gripped coordinates: one solve, O(n)."""
+        if self.empty:
+            return np.zeros(self.ns)
+        rhs = np.asfortranarray((self.B @ motion[self.touched])[:, None])
+        return self.solve(rhs)[self.srows, 0]
+
+
 def _from_factor(D: sp.coo_matrix, g, s, n: int, closed: bool = False) -> np.ndarray:
     """Eq. (9) through the factor A = -D^T D, well conditioned for long rods, in O(n) memory.
 
@@ -411,66 +521,23 @@ def _from_factor(D: sp.coo_matrix, g, s, n: int, closed: bool = False) -> np.nda
     besides the output.
     """
     _check_output_size(s.size, g.size)
-    mm = D.shape[0]
-    known = np.zeros(2 * n, dtype=bool)
-    known[g] = True
-    kept = np.zeros(mm, dtype=bool)
-    kept[D.row[~known[D.col]]] = True  # residual rows that depend on an unknown coordinate
-    isg = known[D.col] & kept[D.row]
-    rank = _node_rank(n, closed)
-    # order: residual rows of triad k sit beside the coordinates of its middle node
-    res = np.arange(mm)
-    mid = (res // 2 + 1) % n
-    coord = np.arange(2 * n)
-    key = np.concatenate(
-        [2 * (2 * rank[mid] + res % 2) + 1, 2 * (2 * rank[coord // 2] + coord % 2)]
-    )
-    unknown = np.concatenate([kept, ~known])
-    order = np.flatnonzero(unknown)[np.argsort(key[unknown], kind="stable")]
-    pos = np.full(mm + 2 * n, -1)
-    pos[order] = np.arange(order.size)
-    size = order.size
-    inner = ~known[D.col]
-    r, col, v = D.row[inner], D.col[inner], D.data[inner]
-    alpha = 1.0 / n**2
-    rows = np.flatnonzero(kept)
-    I = np.concatenate([pos[rows], pos[r], pos[mm + col]])
-    J = np.concatenate([pos[rows], pos[mm + col], pos[r]])
-    V = np.concatenate([np.full(rows.size, alpha), v, v])
-    colmap = np.full(2 * n, -1)
-    colmap[g] = np.arange(g.size)
-    out = np.zeros((s.size, g.size))
-    touched = np.unique(colmap[D.col[isg]])  # gripped coordinates with a non-zero column
-    if not touched.size or not s.size:
-        return out
-    # B: the right-hand sides -D_g, one column per touched gripped coordinate
-    local = np.full(g.size, -1)
-    local[touched] = np.arange(touched.size)
-    B = sp.csc_matrix(
-        (-D.data[isg], (pos[D.row[isg]], local[colmap[D.col[isg]]])), shape=(size, touched.size)
-    )
-    lower, upper = int(np.max(I - J)), int(np.max(J - I))
-    ab = np.zeros((2 * lower + upper + 1, size))
-    ab[lower + upper + I - J, J] = V
-    lu, piv, info = _gbtrf(ab, lower, upper, overwrite_ab=1)
-    if info != 0:
-        raise ValueError(unpinned_message(g.size // 2))
-    srows = pos[mm + s]
-    transposed = s.size < touched.size and touched.size > TRANSPOSE_ABOVE
-    cols = s.size if transposed else touched.size
-    block = max(1, min(cols, RHS_BLOCK_BYTES // (8 * size)))
-    for start in range(0, cols, block):
-        stop = min(start + block, cols)
-        if transposed:  # K is symmetric: Y = K^-1 E_s, J = Y^T B
-            rhs = np.zeros((size, stop - start), order="F")
-            rhs[srows[start:stop], np.arange(stop - start)] = 1.0
-        else:
-            rhs = B[:, start:stop].toarray(order="F")
-        X, info = _gbtrs(lu, lower, upper, rhs, piv, overwrite_b=1)
-        if info != 0:  # pragma: no cover - only for malformed arguments
-            raise ValueError(unpinned_message(g.size // 2))
-        if transposed:
-            out[start:stop, touched] = (B.T @ X).T
-        else:
-            out[:, touched[start:stop]] = X[srows]
-    return out
+    return _FactorSystem(D, g, s, n, closed).jacobian()
+
+
+def _servo_map(model: ASAPModel, gripped: Sequence[int], servoed: Sequence[int]) -> _FactorSystem:
+    """Eq. (9) as a map that is never formed: ``_servo_map(...).apply(dq_g)`` is ``J_sg dq_g``.
+
+    For the warm starts of the plants, whose "servoed" nodes are every free node:
+    the dense J_sg would take ``2 n_s x 2 n_g`` numbers, the map O(n) memory and
+    one banded solve per motion.
+
+    Raises
+    ------
+    ValueError
+        As :func:`servo_jacobian`.
+    """
+    if not isinstance(model, ASAPModel):
+        raise ValueError(f"the warm-start map takes an asap.ASAPModel, got {type(model).__name__}")
+    g, s, _ = partition(model.n, gripped, servoed)
+    model.check_pinned(g[::2] // 2)
+    return _FactorSystem(model.D.tocoo(), g, s, model.n, model.closed)

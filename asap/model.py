@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from ._checks import as_nodes, as_points, as_rest, dofs, frozen
+from ._checks import as_flag, as_nodes, as_points, as_rest, dofs, frozen, keeps_read_only
 from .geometry import S, triads
 
 __all__ = [
@@ -145,6 +145,7 @@ def _factor(n: int, tri, dot, cross) -> sp.csr_matrix:
     return sp.csr_matrix((Dk.ravel(), indices, indptr), shape=(2 * m, 2 * n))
 
 
+@keeps_read_only
 class ASAPModel:
     """The offline ASAP model of a rod: the constant matrix A of eqs. (2)-(3) and its factor.
 
@@ -187,8 +188,9 @@ class ASAPModel:
     """
 
     def __init__(self, rest: ArrayLike, closed: bool = False) -> None:
+        closed = as_flag(closed, "closed")
         c = frozen(as_rest(rest, closed))
-        self._rest, self._closed = c, bool(closed)
+        self._rest, self._closed = c, closed
         terms = _pair_terms(c, self._closed)
         self._A = _assemble(len(c), self._closed, *terms)
         self._D = _factor(len(c), *terms)

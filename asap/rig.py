@@ -147,6 +147,11 @@ class Rig:
         n = _node_count(n)
         count = as_count(count, "count (the number of grippers)", minimum=1)
         pose = as_flag(pose, "pose")
+        if (2 if pose else 1) * count > n:
+            raise ValueError(
+                f"a ring of {n} nodes cannot hold {count} {'pose ' if pose else ''}grippers "
+                f"({'two nodes' if pose else 'one node'} each, no node held twice)"
+            )
         at = [int(round(k * n / count)) % n for k in range(count)]
         if pose:
             return cls(grippers=tuple((i, (i + 1) % n) for i in at), closed=True)
@@ -229,9 +234,11 @@ class Rig:
     def order_for(self, constrained: Sequence[int]) -> NDArray[np.int_] | None:
         """Indices that reorder :attr:`constrained` positions into a plant's ``constrained`` order.
 
-        None when the orders agree. Raises ValueError if the plant constrains other nodes.
+        None when the orders agree. Raises ValueError if the plant constrains other nodes
+        (or they are not node numbers).
         """
-        pc, rc = [int(i) for i in constrained], list(self.constrained)
+        pc = as_nodes(constrained, "the plant's constrained nodes", n=2**62)
+        rc = list(self.constrained)
         if sorted(pc) != sorted(rc):
             raise ValueError(
                 f"the plant constrains nodes {sorted(pc)} but the rig holds {list(self.held)} "
@@ -242,9 +249,24 @@ class Rig:
         where = {node: k for k, node in enumerate(rc)}
         return np.array([where[node] for node in pc])
 
+    def _whole_rod(self, shape: object, name: str) -> NDArray[np.float64]:
+        """``shape`` as ``(n, 2)`` points, refused if the rig holds or anchors a node beyond it."""
+        q = as_points(shape, name)
+        nodes = self.held + self.anchored
+        if nodes and max(nodes) >= len(q):
+            raise ValueError(
+                f"{name} has {len(q)} nodes, but the rig holds or anchors node {max(nodes)}: "
+                "give the shape of the whole rod"
+            )
+        return q
+
     def grip_lengths(self, shape: ArrayLike) -> NDArray[np.float64]:
-        """Distance between the two nodes of each pose gripper in ``shape`` (empty for law (11))."""
-        q = as_points(shape, "shape")
+        """Distance between the two nodes of each pose gripper in ``shape`` (empty for law (11)).
+
+        Raises ValueError if ``shape`` is not a finite ``(n, 2)`` array holding every node
+        the rig holds or anchors.
+        """
+        q = self._whole_rod(shape, "shape")
         return np.array([float(np.hypot(*(q[j] - q[i]))) for i, j in self.grippers])
 
     def state(self, q: ArrayLike) -> NDArray[np.float64]:
@@ -260,8 +282,14 @@ class Rig:
         numpy.ndarray
             ``(n_g, 2)`` gripped-node positions (law (11)) or ``(n_e, 3)`` gripper poses
             ``[x, y, beta]`` (law (13), :func:`asap.gripper_pose`).
+
+        Raises
+        ------
+        ValueError
+            If ``q`` is not a finite ``(n, 2)`` array holding every node the rig holds
+            or anchors, or a pose gripper's two nodes coincide.
         """
-        x = as_points(q, "shape q")
+        x = self._whole_rod(q, "shape q")
         if self.grippers:
             return np.array([gripper_pose(x[i], x[j]) for i, j in self.grippers])
         return x[list(self.gripped)].copy()
@@ -289,17 +317,30 @@ class Rig:
         -------
         numpy.ndarray
             ``(len(constrained), 2)`` positions, in the order of :attr:`constrained`.
+
+        Raises
+        ------
+        ValueError
+            If ``shape`` does not hold every node the rig holds or anchors, ``state``
+            is not ``(n_grippers, gripper_dof)`` finite numbers, or ``grip_lengths`` is
+            not one positive distance per pose gripper.
         """
-        q = as_points(shape, "shape")
+        q = self._whole_rod(shape, "shape")
         st = as_array(state, "gripper state")
         if st.shape != (self.n_grippers, self.gripper_dof):
             raise ValueError(
                 f"the gripper state must have shape ({self.n_grippers}, {self.gripper_dof}), "
                 f"got {np.shape(state)}"
             )
-        lengths = (
-            self.grip_lengths(q) if grip_lengths is None else as_array(grip_lengths, "grip_lengths")
-        )
+        if grip_lengths is None:
+            lengths = self.grip_lengths(q)
+        else:
+            lengths = as_array(grip_lengths, "grip_lengths").ravel()
+            if lengths.shape != (len(self.grippers),) or np.any(lengths <= 0):
+                raise ValueError(
+                    f"grip_lengths must be {len(self.grippers)} positive distances, one per pose "
+                    f"gripper, got {np.shape(grip_lengths)} {lengths.tolist()[:6]}"
+                )
         return self.place(st, q[list(self.anchored)], lengths)
 
     def place(

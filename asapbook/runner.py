@@ -41,10 +41,14 @@ import time
 import uuid
 from collections.abc import Callable, Sequence
 from typing import Any, TextIO
+from urllib.parse import urlsplit
+
+from asap._checks import as_count, as_flag
 
 __all__ = [
     "BLAS_THREAD_VARIABLES",
     "CHUNKS_PER_THREAD",
+    "CONNECT_TIMEOUT",
     "MAX_CHUNK",
     "WORKER_TIMEOUT",
     "JobError",
@@ -63,6 +67,11 @@ MAX_CHUNK = 8
 CHUNKS_PER_THREAD = 4
 #: Seconds to wait for a first worker on an existing cluster before giving up.
 WORKER_TIMEOUT = 60.0
+#: Seconds to wait for a scheduler's address to answer at all before giving up.
+CONNECT_TIMEOUT = 5.0
+
+#: The address schemes of a Dask scheduler this runner can check before connecting.
+_SCHEMES = ("tcp", "tls")
 
 
 class JobError(RuntimeError):
@@ -133,11 +142,47 @@ def chunk_size(jobs: int, threads: int) -> int:
     ValueError
         If ``jobs`` is negative or ``threads`` is below 1.
     """
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
-        raise ValueError(f"jobs must be a non-negative integer, got {jobs!r}")
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise ValueError(f"threads must be a positive integer, got {threads!r}")
+    jobs = as_count(jobs, "jobs (the number of jobs)")
+    threads = as_count(threads, "threads (worker threads of the cluster)", minimum=1)
     return max(1, min(MAX_CHUNK, jobs // (CHUNKS_PER_THREAD * threads)))
+
+
+def _scheduler_host(address: str) -> tuple[str, int] | None:
+    """The host and port of a scheduler's address (``tcp://host:port``, ``tls://...`` or
+    ``host:port``), None for another scheme (left to Dask); refused if malformed."""
+    text = address.strip()
+    if "://" not in text:
+        text = "tcp://" + text
+    parts = urlsplit(text)
+    if parts.scheme not in _SCHEMES:
+        return None
+    try:
+        port = parts.port
+    except ValueError as exc:
+        raise ValueError(f"scheduler address {address!r} has a port that is not a number") from exc
+    if not parts.hostname or port is None:
+        raise ValueError(
+            f"scheduler address {address!r} must name a host and a port, e.g. "
+            "'tcp://10.0.0.5:8786' (Dask's scheduler listens on 8786 by default)"
+        )
+    return parts.hostname, port
+
+
+def _check_reachable(address: str, timeout: float | None = None) -> None:
+    """Refuse, within ``CONNECT_TIMEOUT`` seconds, a scheduler address nothing answers at
+    (otherwise Dask waits its own, longer, timeout before it says so)."""
+    where = _scheduler_host(address)
+    if where is None:
+        return
+    try:
+        with socket.create_connection(where, timeout=timeout or CONNECT_TIMEOUT):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"no Dask scheduler answers at {address!r} ({exc.strerror or exc}): start one "
+            "(dask scheduler) and give the address it prints, or run with workers=N on "
+            "this machine"
+        ) from exc
 
 
 def _describe(job: Any, limit: int = 300) -> str:
@@ -292,9 +337,12 @@ class Runner:
     Raises
     ------
     ValueError
-        If ``workers`` is not a positive integer, ``workers`` and ``scheduler``
-        are both given, ``scheduler`` is not a non-empty string or
-        ``chunksize`` is not a positive integer.
+        If ``workers`` is not a positive integer (a NumPy integer is one),
+        ``workers`` and ``scheduler`` are both given, ``scheduler`` is not an
+        address with a host and a port (``tcp://`` or ``tls://``; another scheme
+        is left to Dask), ``chunksize`` is not a positive integer or
+        ``progress`` not a bool; and on entering, if nothing answers at the
+        scheduler's address within :data:`CONNECT_TIMEOUT` seconds.
     ImportError
         On entering, if Dask is needed and not installed.
     TimeoutError
@@ -315,10 +363,11 @@ class Runner:
         progress: bool = True,
         chunksize: int | None = None,
     ):
-        if workers is not None and (
-            isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-        ):
-            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        if workers is not None:
+            try:
+                workers = as_count(workers, "workers", minimum=1)
+            except ValueError as exc:
+                raise ValueError(f"workers must be a positive integer, got {workers!r}") from exc
         if scheduler is not None:
             if not isinstance(scheduler, str) or not scheduler.strip():
                 raise ValueError(f"scheduler must be an address string, got {scheduler!r}")
@@ -327,13 +376,17 @@ class Runner:
                     "workers and scheduler were both given: the workers of an existing "
                     "cluster are started with it, so give one or the other"
                 )
-        if chunksize is not None and (
-            isinstance(chunksize, bool) or not isinstance(chunksize, int) or chunksize < 1
-        ):
-            raise ValueError(f"chunksize must be a positive integer, got {chunksize!r}")
+            _scheduler_host(scheduler)  # the address's form, before anything is started
+        if chunksize is not None:
+            try:
+                chunksize = as_count(chunksize, "chunksize", minimum=1)
+            except ValueError as exc:
+                raise ValueError(
+                    f"chunksize must be a positive integer, got {chunksize!r}"
+                ) from exc
         self.workers = workers if workers is not None else (os.cpu_count() or 1)
         self.scheduler = scheduler
-        self.progress = bool(progress)
+        self.progress = as_flag(progress, "progress")
         self.chunksize = chunksize
         self._client = None
         self._cluster = None
@@ -370,7 +423,8 @@ class Runner:
                 "(or use workers=1)"
             ) from exc
         if self.scheduler is not None:
-            self._client = Client(self.scheduler)
+            _check_reachable(self.scheduler)
+            self._client = Client(self.scheduler, timeout=f"{WORKER_TIMEOUT}s")
             try:
                 self._client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
             except BaseException:

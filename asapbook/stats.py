@@ -17,6 +17,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import binomtest, norm
 
+from asap._checks import as_array, as_count, as_finite_number
+
 __all__ = [
     "above",
     "bootstrap_median",
@@ -25,6 +27,13 @@ __all__ = [
     "paired_difference_interval",
     "wilson_interval",
 ]
+
+
+def _confidence(confidence: object) -> float:
+    c = as_finite_number(confidence, "confidence")
+    if not 0 < c < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    return c
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -44,14 +53,22 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
     (float, float)
         Lower and upper bound in [0, 1].
 
+    Raises
+    ------
+    ValueError
+        If a count is not a whole number (NumPy integers are; floats and bools are
+        not), ``successes`` is outside ``[0, trials]`` or ``confidence`` not a finite
+        number in (0, 1).
+
     Examples
     --------
     >>> [round(x, 4) for x in wilson_interval(8, 10)]
     [0.4902, 0.9433]
     """
-    if not (0 < confidence < 1):
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    if trials < 1 or not (0 <= successes <= trials):
+    confidence = _confidence(confidence)
+    trials = as_count(trials, "trials", minimum=1)
+    successes = as_count(successes, "successes")
+    if successes > trials:
         raise ValueError(f"need 0 <= successes <= trials and trials >= 1, got {successes}/{trials}")
     z = float(norm.ppf(0.5 + confidence / 2))
     p = successes / trials
@@ -81,11 +98,19 @@ def bootstrap_median(
     -------
     (float, float, float)
         Median, lower bound, upper bound.
+
+    Raises
+    ------
+    ValueError
+        If ``values`` is empty or holds a NaN, infinite or non-real value, or
+        ``confidence``, ``resamples`` or ``seed`` is out of range.
     """
-    x = np.asarray(values, dtype=float).ravel()
+    x = as_array(values, "values (the sample)").ravel()
     if x.size == 0:
         raise ValueError("bootstrap_median needs at least one value")
-    rng = np.random.default_rng(seed)
+    confidence = _confidence(confidence)
+    resamples = as_count(resamples, "resamples", minimum=1)
+    rng = np.random.default_rng(as_count(seed, "seed"))
     idx = rng.integers(0, x.size, size=(resamples, x.size))
     meds = np.median(x[idx], axis=1)
     lo, hi = np.quantile(meds, [(1 - confidence) / 2, (1 + confidence) / 2])
@@ -194,12 +219,33 @@ def holm(pvalues: ArrayLike) -> NDArray[np.float64]:
         Adjusted p-values in the original order: reject a hypothesis at level a
         when its adjusted value is below a.
 
+    Raises
+    ------
+    ValueError
+        If a p-value is NaN or outside [0, 1] (a test that could not be computed has no
+        p-value: sorting a NaN would silently adjust the others as if it were not there).
+
     Examples
     --------
     >>> holm([0.01, 0.04, 0.03]).round(3)
     array([0.03, 0.06, 0.06])
     """
-    p = np.asarray(pvalues, dtype=float).ravel()
+    try:
+        p = as_array(pvalues, "pvalues").ravel()
+    except ValueError as exc:
+        raw = np.asarray(pvalues, dtype=object).ravel() if not isinstance(pvalues, str) else []
+        bad = [i for i, v in enumerate(raw) if isinstance(v, float) and v != v]
+        if bad:
+            raise ValueError(
+                f"p-value {bad[0]} of the family is NaN: a test that could not be computed has "
+                "no p-value; leave it out of the family (or count it as p = 1)"
+            ) from exc
+        raise
+    outside = np.flatnonzero((p < 0) | (p > 1))
+    if outside.size:
+        raise ValueError(
+            f"p-value {outside[0]} of the family is {float(p[outside[0]])!r}, outside [0, 1]"
+        )
     m = p.size
     order = np.argsort(p, kind="stable")
     adj = np.empty(m)

@@ -28,6 +28,7 @@ from .._checks import (
     as_positive,
     as_rest,
     frozen,
+    keeps_read_only,
 )
 from ..features import Feature, Points, Positions, make_feature
 from ..jacobian import gripper_poses_jacobian
@@ -90,7 +91,22 @@ def limit_command(
     -------
     numpy.ndarray
         The scaled command.
+
+    Raises
+    ------
+    ValueError
+        If ``v`` is not a finite ``(k, 2)`` or ``(k, 3)`` array of real numbers, or a
+        limit is neither None nor a positive finite number.
     """
+    if not (isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] in (2, 3)):
+        v = as_array(v, "the command v")
+        if v.ndim != 2 or v.shape[1] not in (2, 3):
+            raise ValueError(
+                "the command v must have one row [v_x, v_y] per position gripper or "
+                f"[v_x, v_y, omega] per pose gripper, got shape {v.shape}"
+            )
+    max_speed = as_optional_positive(max_speed, "max_speed")
+    max_rate = as_optional_positive(max_rate, "max_rate")
     scale = 1.0
     if max_speed is not None:
         sp = float(np.hypot(v[:, 0], v[:, 1]).max(initial=0.0))
@@ -103,6 +119,7 @@ def limit_command(
     return v * scale
 
 
+@keeps_read_only
 class ShapeController:
     """Proportional shape servoing, ``v = -K J^+ e`` (eqs. (11) and (13)).
 
@@ -197,6 +214,12 @@ class ShapeController:
         self._grip_lengths = frozen(rig.grip_lengths(c))
         if source is None:
             source = OfflineASAP(c, rig, servoed_list)
+        elif not isinstance(source, JacobianSource):
+            raise ValueError(
+                "source must be a Jacobian source (asap.OfflineASAP, asap.DiminishingRigidity, "
+                f"... or an object with rig, servoed, constant, senses_whole_rod and jacobian), "
+                f"got {type(source).__name__}"
+            )
         elif source.rig != rig or tuple(source.servoed) != self._servoed:
             raise ValueError(
                 "the Jacobian source was built for another grasp or other servoed nodes: "
@@ -446,6 +469,7 @@ class ShapeController:
         )
 
 
+@keeps_read_only
 @dataclass(frozen=True)
 class OfflineStep:
     """The per-step arithmetic of the offline law for the plain position feature.

@@ -32,6 +32,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._checks import (
+    Checked,
+    Fixed,
     as_array,
     as_count,
     as_nodes,
@@ -40,6 +42,7 @@ from .._checks import (
     as_rest,
     dofs,
     frozen,
+    keeps_read_only,
 )
 from ..geometry import S, _arc_length
 from ..jacobian import gripper_poses_jacobian, servo_jacobian
@@ -58,10 +61,33 @@ __all__ = [
 ]
 
 
-class _Source:
-    """What every source knows: the rest shape, the grasp and the servoed nodes."""
+def _rate(high: float):
+    """The check of a Broyden rate in ``(0, high]``."""
 
-    constant = False
+    def check(value: object, name: str) -> float:
+        v = as_positive(value, name)
+        if v > high:
+            raise ValueError(f"{name} must be in (0, {high:g}], got {value!r}")
+        return v
+
+    return check
+
+
+@keeps_read_only
+class _Source:
+    """What every source knows: the rest shape, the grasp and the servoed nodes.
+
+    These are fixed at construction (the Jacobian was built for them), as is whatever
+    a source computes from them; a source's tuning parameters that it reads as it
+    runs (a Broyden rate, a finite-difference step) are checked when set and apply
+    from then on.
+    """
+
+    rest = Fixed("the source's Jacobian was built from it")
+    rig = Fixed("the source's Jacobian was built for it")
+    servoed = Fixed("the source's Jacobian was built for them")
+    grip_lengths = Fixed("they were measured on the rest shape")
+    constant = Fixed("the law forms -K J^+ once when it is", default=False)
     senses_whole_rod = False
 
     def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int]) -> None:
@@ -118,11 +144,27 @@ class OfflineASAP(_Source):
         A model of the same rest shape to reuse.
     """
 
+    model = Fixed("J_sg was computed from it")
+    J_sg = Fixed("the law forms -K J^+ from it")
+
     def __init__(
         self, rest: ArrayLike, rig: Rig, servoed: Sequence[int], model: ASAPModel | None = None
     ) -> None:
         super().__init__(rest, rig, servoed)
-        self.model = ASAPModel(self.rest, rig.closed) if model is None else model
+        if model is None:
+            model = ASAPModel(self.rest, rig.closed)
+        elif not isinstance(model, ASAPModel):
+            raise ValueError(f"model must be an asap.ASAPModel, got {type(model).__name__}")
+        elif (
+            model.closed != rig.closed
+            or model.rest.shape != self.rest.shape
+            or not np.array_equal(model.rest, self.rest)
+        ):
+            raise ValueError(
+                "model was built for another rod: its rest shape (or closed flag) differs from "
+                "this source's; build it as asap.ASAPModel(rest, closed=rig.closed)"
+            )
+        self.model = model
         ng2 = 2 * len(rig.held)
         #: J_sg of eq. (9): servoed-node velocities per gripped-node velocity (anchors excluded).
         self.J_sg = frozen(
@@ -149,7 +191,7 @@ class OfflineASAP(_Source):
             J1, J2 = J[:, :, 0], J[:, :, 1]
             self._parts = (J1 + J2, 0.5 * self.grip_lengths[None, :, None] * (J1 - J2))
         A, B = self._parts  # (2n_s, n_e, 2) each
-        b = np.asarray(gripper_state, dtype=float)[:, 2]
+        b = self._state(gripper_state)[:, 2]
         Jsp = np.empty((A.shape[0], ne, 3))
         Jsp[:, :, :2] = A
         Jsp[:, :, 2] = B[:, :, 0] * np.sin(b) - B[:, :, 1] * np.cos(b)
@@ -171,8 +213,11 @@ class DiminishingRigidity(_Source):
     rest, rig, servoed
         As :class:`OfflineASAP`.
     k : float, optional
-        Rigidity decay (1/m), >= 0; k = 0 moves the whole rod rigidly with each gripper.
+        Rigidity decay (1/m), >= 0; k = 0 moves the whole rod rigidly with each gripper
+        (fixed at construction: the weights are computed from it).
     """
+
+    k = Fixed("the weights exp(-k d) were computed from it")
 
     def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int], k: float = 5.0) -> None:
         super().__init__(rest, rig, servoed)
@@ -200,8 +245,8 @@ class DiminishingRigidity(_Source):
         ns, ng = self._w.shape
         if self.rig.law == 11:
             return np.kron(self._w, np.eye(2))
-        q = self.rest[list(self.servoed)] if q_s is None else q_s
-        poses = np.asarray(gripper_state, dtype=float)
+        q = self.rest[list(self.servoed)] if q_s is None else as_points(q_s, "q_s", n=ns)
+        poses = self._state(gripper_state)
         J = np.zeros((2 * ns, 3 * ng))
         for a in range(ns):
             for h in range(ng):
@@ -228,18 +273,18 @@ class Broyden(_Source):
     k : float, optional
         Decay of the starting diminishing-rigidity Jacobian (1/m).
     alpha : float, optional
-        Update rate, in (0, 2].
+        Update rate, in (0, 2] (may be changed between steps).
     """
+
+    start = Fixed("the estimate starts from it")
+    alpha = Checked(_rate(2.0))
 
     def __init__(
         self, rest: ArrayLike, rig: Rig, servoed: Sequence[int], k: float = 5.0, alpha: float = 0.5
     ) -> None:
         super().__init__(rest, rig, servoed)
         self.start = DiminishingRigidity(self.rest, rig, self.servoed, k)
-        alpha = as_positive(alpha, "the Broyden rate alpha")
-        if alpha > 2:
-            raise ValueError(f"the Broyden rate alpha must be in (0, 2], got {alpha!r}")
-        self.alpha = alpha
+        self.alpha = _rate(2.0)(alpha, "the Broyden rate alpha")
         self._J: NDArray[np.float64] | None = None
         self._prev = None  # (servoed positions, actuated state)
 
@@ -313,10 +358,13 @@ class Oracle(_Source):
     rest, rig, servoed
         As :class:`OfflineASAP`.
     eps : float, optional
-        Finite-difference step [m, rad] for plants without an exact Jacobian.
+        Finite-difference step [m, rad] for plants without an exact Jacobian (may be
+        changed between steps).
     """
 
     senses_whole_rod = True
+    plant = Fixed("the oracle reads its Jacobian")
+    eps = Checked(as_positive)
 
     def __init__(
         self, plant, rest: ArrayLike, rig: Rig, servoed: Sequence[int], eps: float = 1e-6
@@ -324,19 +372,31 @@ class Oracle(_Source):
         super().__init__(rest, rig, servoed)
         if plant is None:
             raise ValueError("the oracle controller needs the plant")
+        for attr in ("n", "closed", "constrained", "shape", "equilibrium"):
+            if not hasattr(plant, attr):
+                raise ValueError(
+                    "the oracle's plant must be a simulated rod (asap.ARAPRod, ElasticRod, ...), "
+                    f"got {type(plant).__name__}: it has no {attr!r}"
+                )
+        if plant.n != len(self.rest) or bool(plant.closed) != rig.closed:
+            raise ValueError(
+                f"the oracle's plant is a {'ring' if plant.closed else 'rod'} of {plant.n} nodes, "
+                f"but the controller's rest shape is a {'ring' if rig.closed else 'rod'} of "
+                f"{len(self.rest)}: the oracle reads the Jacobian of the rod the loop runs"
+            )
         if sorted(plant.constrained) != sorted(rig.constrained):
             raise ValueError(
                 "the oracle's plant must constrain exactly the controller's gripped and anchored nodes"
             )
         self.plant = plant
-        self.eps = as_positive(eps, "eps")
+        self.eps = eps
         self._J: NDArray[np.float64] | None = None
         order = {node: k for k, node in enumerate(plant.constrained)}
         self._g_cols = np.array([[2 * order[i], 2 * order[i] + 1] for i in rig.held]).ravel()
 
     def observe(self, shape: ArrayLike, gripper_state: ArrayLike) -> None:
         """Read the plant's Jacobian at its current (true) state."""
-        state = np.asarray(gripper_state, dtype=float).reshape(-1, self.rig.gripper_dof)
+        state = self._state(gripper_state)
         if not hasattr(self.plant, "equilibrium_jacobian"):
             base = self.plant.shape[list(self.plant.constrained)].copy()
             order = [list(self.plant.constrained).index(i) for i in self.rig.constrained]
@@ -374,6 +434,8 @@ class RestARAP(_Source):
     paper's J_sg of eq. (9); unlike ASAP, the ARAP model resists stretching.
     Needs only the servoed points.
     """
+
+    J_rest = Fixed("the law forms -K J^+ from it")
 
     def __init__(self, rest: ArrayLike, rig: Rig, servoed: Sequence[int]) -> None:
         super().__init__(rest, rig, servoed)
@@ -423,7 +485,19 @@ class AdaptiveASAP(_Source):
         Relative growth of ``||e||`` over ``window`` steps that resets the correction.
     window : int, optional
         Steps over which the growth is measured.
+
+    Notes
+    -----
+    ``alpha``, ``min_step``, ``trust``, ``reset_growth`` and ``window`` are read as the
+    source runs: each is checked when set and applies from the next observation.
     """
+
+    offline = Fixed("the correction is added to its Jacobian")
+    alpha = Checked(_rate(1.0))
+    min_step = Checked(lambda v, name: as_positive(v, name, allow_zero=True))
+    trust = Checked(as_positive)
+    reset_growth = Checked(as_positive)
+    window = Checked(lambda v, name: as_count(v, name, minimum=1))
 
     def __init__(
         self,
@@ -438,9 +512,7 @@ class AdaptiveASAP(_Source):
     ) -> None:
         super().__init__(rest, rig, servoed)
         self.offline = OfflineASAP(self.rest, rig, self.servoed)
-        self.alpha = as_positive(alpha, "the Broyden rate alpha")
-        if self.alpha > 1:
-            raise ValueError(f"the Broyden rate alpha must be in (0, 1], got {alpha!r}")
+        self.alpha = _rate(1.0)(alpha, "the Broyden rate alpha")
         self.min_step = as_positive(min_step, "min_step", allow_zero=True)
         self.trust = as_positive(trust, "trust")
         self.reset_growth = as_positive(reset, "reset")
@@ -474,6 +546,8 @@ class AdaptiveASAP(_Source):
         dx = x - self._anchor[0]
         J = self._base(state if self.rig.law == 13 else None) + self._C
         nq = float(dq @ dq)
+        if nq == 0.0:  # min_step = 0 and no motion: nothing to learn from
+            return
         C = self._C + self.alpha * np.outer(dx - J @ dq, dq) / nq
         size = float(np.linalg.norm(J - self._C))
         norm = float(np.linalg.norm(C))

@@ -8,12 +8,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .._checks import keeps_read_only
 from ..rig import Rig
 from .settings import LoopSettings
 
 __all__ = ["Record", "StagedRecord", "concat_records"]
 
 
+@keeps_read_only
 @dataclass
 class Record:
     """What a closed-loop run produced, one entry per control step, and who held what.

@@ -274,6 +274,19 @@ def _check_parts(controller, plant, settings, overrides) -> LoopSettings:
             f"the controller is built for a rod of {len(controller.rest)} nodes but the plant "
             f"has {plant.n}: build both from the same rest shape"
         )
+    ring, plant_ring = bool(controller.rig.closed), bool(getattr(plant, "closed", False))
+    if ring != plant_ring:
+        raise ValueError(
+            f"the controller is built for {'a closed ring' if ring else 'an open rod'} but the "
+            f"plant is {'a closed ring' if plant_ring else 'an open rod'}: build both for the "
+            "same rod (a ring rig, asap.Rig(..., closed=True), for a ring)"
+        )
+    own = getattr(getattr(controller, "source", None), "plant", None)
+    if own is not None and own is not plant:
+        raise ValueError(
+            "the controller's oracle reads the Jacobian of another plant than the one this "
+            "loop runs: build it with make_controller('oracle', ..., plant=<this plant>)"
+        )
     return settings
 
 

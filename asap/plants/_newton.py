@@ -26,7 +26,7 @@ import numpy as np
 import scipy.linalg as la
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_count, as_points, as_positive, dofs
+from .._checks import Checked, as_count, as_flag, as_points, as_positive, dofs
 from .asap_rod import ASAPRod
 from .base import PlantError, _as_flag, _Plant
 
@@ -126,6 +126,8 @@ class BandedAssembler:
 
     def assemble(self, blocks: Sequence[np.ndarray]) -> np.ndarray:
         """Sum the element blocks (one ``(m, k, k)`` array per group) into the banded Hessian."""
+        if not self.nf:  # every node held: nothing to assemble
+            return np.zeros((self.bw + 1, 0))
         vals = np.concatenate([b.ravel().take(t) for b, t in zip(blocks, self._take)])
         H = np.bincount(self._flat_all, weights=vals, minlength=self.size)
         return H.reshape(-1, self.nf)
@@ -133,6 +135,8 @@ class BandedAssembler:
     def assemble_outer(self, z: np.ndarray, base: np.ndarray) -> np.ndarray:
         """``base - sum_e z_e z_e^T`` in banded storage, for one group of rank-one element
         matrices (``z`` is ``(m, k)``); ``base`` is an assembled banded matrix."""
+        if not self.nf:
+            return base
         zi, zj = self._outer[0]
         zf = z.ravel()
         H = base.ravel() - np.bincount(
@@ -142,6 +146,8 @@ class BandedAssembler:
 
     def coupling(self, blocks: Sequence[np.ndarray]) -> np.ndarray:
         """The free-by-constrained block H_fc, dense ``(nf, nc)``."""
+        if not self.nf or not self.nc:
+            return np.zeros((self.nf, self.nc))
         vals = np.concatenate([b.ravel().take(t) for b, t in zip(blocks, self._ctake)])
         flat = np.concatenate(self._cflat)
         return np.bincount(flat, weights=vals, minlength=self.nf * self.nc).reshape(
@@ -269,6 +275,7 @@ class NewtonResult(NamedTuple):
     escaped: bool  #: a saddle was left along a direction of negative curvature
     gradient: float  #: largest free gradient entry at ``x``
     tolerance: float  #: the tolerance in force at the end: max(tol, round-off floor)
+    saddle: bool = False  #: converged, but to a saddle it could not (or no longer) leave
 
 
 def newton_minimise(
@@ -330,6 +337,7 @@ def newton_minimise(
         free, energy_grad, hessian, assembler, tol, max_iter, step_scale, curvature_scale
     )
     left = escapes
+    saddle = False
     E, noise, g, aux = energy_grad(x) if start is None else start
     while True:  # one Newton phase per escape
         ph = newton.phase(x, E, noise, g, aux)
@@ -344,14 +352,16 @@ def newton_minimise(
             break
         except la.LinAlgError:
             pass
-        if not left:
+        if not left:  # no escape left: a saddle if the curvature is negative beyond round-off
+            saddle = assembler.negative_mode(H, -1e-9 * curvature_scale) is not None
             break
         out = newton.along_mode(x, H, E, g, ph.limit)
-        if out is None:
+        if out is None:  # no lower energy along the mode (or no negative mode at all)
+            saddle = newton.mode_found
             break
         x, (E, noise, g, aux) = out
         left, newton.escaped = left - 1, True
-    return NewtonResult(x, newton.total, True, newton.escaped, ph.gn, ph.limit)
+    return NewtonResult(x, newton.total, True, newton.escaped, ph.gn, ph.limit, saddle)
 
 
 class _Phase(NamedTuple):
@@ -387,6 +397,7 @@ class _Newton:
         self.tol, self.max_iter = tol, max_iter
         self.step_scale, self.curvature_scale = step_scale, curvature_scale
         self.total, self.scale, self.escaped = 0, 0.0, False
+        self.mode_found = False  # whether the last along_mode found negative curvature
 
     def along_mode(self, x, H, E, g, limit, newton_gain=None):
         """A point of lower energy along the lowest eigenvector of H (negative curvature),
@@ -394,6 +405,7 @@ class _Newton:
         promises no more than ``newton_gain``. Returns ``(x, energy_grad(x))``."""
         free, step_scale = self.free, self.step_scale
         mode = self.assembler.negative_mode(H, -1e-9 * self.curvature_scale)
+        self.mode_found = mode is not None
         if mode is None:
             return None
         lam, v = mode
@@ -500,7 +512,27 @@ class _NewtonPlant(_Plant):
     ``_blocks(aux, clamp) -> [element Hessians per group]``, and call
     :meth:`_setup_newton`. Energies and gradients are reported in the
     caller's units (:meth:`energy`, :meth:`gradient`, ``tol``).
+
+    ``tol``, ``max_iter`` and ``strict`` may be changed after construction: each
+    is checked when set and applies from the next solve. ``converged`` says
+    whether the last solve brought the largest free gradient entry (the force
+    residual) below ``tol`` (or its round-off floor); ``buckled`` whether it left
+    a saddle along negative curvature; ``saddle`` whether it ended on one (in
+    equilibrium but unstable, with no escape left).
     """
+
+    max_iter = Checked(lambda v, name: as_count(v, name, minimum=1))
+    strict = Checked(as_flag)
+
+    @property
+    def tol(self) -> float:
+        """The gradient (force) tolerance of a solve, in the caller's units; settable."""
+        return self._tol_caller
+
+    @tol.setter
+    def tol(self, value: float) -> None:
+        value = as_positive(value, f"{type(self).__name__}.tol")
+        self._tol, self._tol_caller = value / self._gunit, value
 
     def _setup_newton(
         self,
@@ -534,15 +566,15 @@ class _NewtonPlant(_Plant):
         self._unit = float(unit)
         self._gunit = float(energy_unit) / self._unit  # gradient: energy per length
         self._eunit = float(energy_unit)
-        self._tol = float(tol)
-        self.tol = self._tol * self._gunit  # in the caller's units
+        self._tol = float(tol)  # in the plant's units (the ``tol`` property: the caller's)
+        self._tol_caller = self._tol * self._gunit
         self.max_iter = int(max_iter)
         self.strict = bool(strict)
         self._sscale, self._cscale = float(step_scale), float(curvature_scale)
         seg = np.diff(self.rest, axis=0, append=self.rest[:1] if self.closed else self.rest[-1:])
         seg = seg[: len(seg) if self.closed else -1]
         self._reach = MAX_REACH * float(np.hypot(seg[:, 0], seg[:, 1]).min()) / self._unit
-        self.iterations, self.converged, self.buckled = 0, True, False
+        self.iterations, self.converged, self.buckled, self.saddle = 0, True, False, False
         self._energy_offset = 0.0  # energy in the caller's frame minus energy in the plant's
 
     @staticmethod
@@ -618,7 +650,7 @@ class _NewtonPlant(_Plant):
         straight rod compressed exactly along its axis, in equilibrium but
         unstable), the solver steps along the direction of negative curvature
         and continues, so the rod buckles as a real one would. ``iterations``,
-        ``converged`` and ``buckled`` record the last solve.
+        ``converged``, ``buckled`` and ``saddle`` record the last solve.
 
         Parameters
         ----------
@@ -640,9 +672,11 @@ class _NewtonPlant(_Plant):
             at any start the solver can build.
         PlantError
             If Newton's method does not converge within ``max_iter``
-            iterations (only with ``strict=True``, the default; with
-            ``strict=False`` the finite iterate of lowest energy is returned and
-            ``converged`` is False). The plant's shape is then left as it was.
+            iterations, or converges to a saddle it cannot leave (only with
+            ``strict=True``, the default; with ``strict=False`` the finite
+            iterate of lowest energy is returned and ``converged`` is False, or
+            the saddle with ``saddle`` True). The plant's shape is then left as
+            it was.
         """
         held = self._positions(constrained_positions)
         p = self._local(held)
@@ -686,6 +720,15 @@ class _NewtonPlant(_Plant):
             start=start,
         )
         self.iterations, self.converged, self.buckled = res.iterations, res.converged, res.escaped
+        self.saddle = res.saddle
+        if res.saddle and self.strict:
+            raise PlantError(
+                f"{type(self).__name__}: the solve ended on a saddle, a shape in equilibrium "
+                "but unstable (the energy's Hessian has a negative eigenvalue there), which "
+                "the solver could not leave along negative curvature. Move the constrained "
+                "nodes in smaller steps, perturb the rest shape (asap.imperfect_rest), or "
+                "build the plant with strict=False to get the shape (saddle = True)"
+            )
         if not res.converged and self.strict:
             raise PlantError(
                 f"{type(self).__name__}: Newton's method did not reach the equilibrium in "

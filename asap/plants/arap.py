@@ -56,8 +56,9 @@ class ARAPRod(_NewtonPlant):
     max_iter : int, optional
         Newton iterations per solve (per saddle escape), at least 1.
     strict : bool, optional
-        Raise :class:`asap.PlantError` when a solve does not converge (default);
-        with False, return the finite iterate of lowest energy with ``converged = False``.
+        Raise :class:`asap.PlantError` when a solve does not converge, or ends on a
+        saddle it cannot leave (default); with False, return the finite iterate of
+        lowest energy with ``converged = False`` (or the saddle with ``saddle = True``).
 
     Raises
     ------
@@ -65,6 +66,12 @@ class ARAPRod(_NewtonPlant):
         If the rest shape or the constrained nodes are invalid (they must pin
         the rod), ``tol`` is not a positive finite number, ``max_iter`` not an
         integer >= 1, or ``closed`` / ``strict`` not a bool.
+
+    Notes
+    -----
+    ``tol``, ``max_iter`` and ``strict`` may be changed after construction (each is
+    checked when set and applies from the next solve); ``rest``, ``closed`` and
+    the constrained nodes are fixed.
     """
 
     def __init__(

@@ -8,12 +8,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._checks import dofs
-from ..jacobian import servo_jacobian
+from ..jacobian import _check_output_size, _servo_map, servo_jacobian
 from ..model import ASAPModel
 from ..rig import Rig
 from .base import PlantError, _Plant
 
-__all__ = ["ASAPRod"]
+__all__ = ["MAX_DENSE_MAP_BYTES", "ASAPRod"]
+
+#: The linear map from constrained to free positions is kept as a dense matrix up to this
+#: size [bytes]; beyond it (many held and many free nodes) as its banded factor, one O(n)
+#: solve per use, so that memory stays linear in the number of nodes.
+MAX_DENSE_MAP_BYTES = 2**25
 
 
 class ASAPRod(_Plant):
@@ -22,7 +27,12 @@ class ASAPRod(_Plant):
     With the constrained nodes held at ``q_g``, the free nodes settle at
     ``q_u = -A_uu^-1 A_ug q_g`` (the equilibrium behind eq. (9)); the map is
     linear, so it is computed once with :func:`asap.servo_jacobian` taking every
-    unconstrained node as "servoed". Under this plant law (11) is exact.
+    unconstrained node as "servoed". Under this plant law (11) is exact. The map
+    is kept as a dense matrix while it takes at most :data:`MAX_DENSE_MAP_BYTES`
+    (``2 n_free x 2 n_c`` numbers), and beyond as the banded factor of eq. (9)
+    (one O(n) solve per equilibrium), so that memory stays linear in the number of
+    nodes however many are held. It is exact: ``converged`` is always True and
+    ``saddle`` False (the ASAP energy is convex).
 
     Parameters
     ----------
@@ -39,10 +49,13 @@ class ASAPRod(_Plant):
     ) -> None:
         super().__init__(rest, constrained, closed)
         model = ASAPModel(self.rest, self.closed)
-        self._map = (
-            servo_jacobian(model, self.constrained, list(self.free)) if self.free.size else None
-        )
-        self.converged = True
+        if not self.free.size:
+            self._map = None
+        elif 32 * self.free.size * len(self.constrained) <= MAX_DENSE_MAP_BYTES:
+            self._map = servo_jacobian(model, self.constrained, list(self.free))
+        else:  # linear memory: the map through its factor, never formed
+            self._map = _servo_map(model, self.constrained, list(self.free))
+        self.converged, self.saddle = True, False
 
     def equilibrium(self, constrained_positions: ArrayLike) -> NDArray[np.float64]:
         """Full ``(n, 2)`` ASAP equilibrium with the constrained nodes at the given positions.
@@ -75,9 +88,12 @@ class ASAPRod(_Plant):
         """
         q = np.empty((self.n, 2))
         q[self.constrained] = p
-        if self._map is not None:
+        if isinstance(self._map, np.ndarray):
             with np.errstate(over="ignore", invalid="ignore"):  # checked by the caller
                 q[self.free] = (self._map @ p.ravel()).reshape(-1, 2)
+        elif self._map is not None:
+            with np.errstate(over="ignore", invalid="ignore"):
+                q[self.free] = self._map.apply(p.ravel()).reshape(-1, 2)
         return q
 
     def _settle(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -93,8 +109,11 @@ class ASAPRod(_Plant):
     def equilibrium_jacobian(self) -> NDArray[np.float64]:
         """The constant derivative of the equilibrium w.r.t. the constrained positions, ``(2n, 2n_c)``."""
         nc = len(self.constrained)
+        _check_output_size(2 * self.n, 2 * nc)
         J = np.zeros((2 * self.n, 2 * nc))
         J[dofs(self.constrained), np.arange(2 * nc)] = 1.0
         if self._map is not None:
-            J[dofs(self.free)] = self._map
+            J[dofs(self.free)] = (
+                self._map if isinstance(self._map, np.ndarray) else self._map.jacobian()
+            )
         return J

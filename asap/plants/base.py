@@ -14,7 +14,18 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_flag, as_nodes, as_points, as_rest, dofs, frozen
+from .._checks import (
+    Fixed,
+    as_array,
+    as_flag,
+    as_nodes,
+    as_points,
+    as_positive,
+    as_rest,
+    dofs,
+    frozen,
+    keeps_read_only,
+)
 from ..geometry import _polyline_length, rod_length, triads
 from ..model import _rest_terms, _similarity_terms, check_pinned
 from ..rig import Rig
@@ -70,8 +81,19 @@ class Plant(Protocol):
         """Length of the rest shape."""
 
 
+@keeps_read_only
 class _Plant:
-    """The shared state of the package's plants: rest shape, constrained nodes, current shape."""
+    """The shared state of the package's plants: rest shape, constrained nodes, current shape.
+
+    ``rest``, ``closed``, ``constrained`` and ``free`` are fixed at construction
+    (the solver was set up for them); ``shape`` reads as a read-only view of the
+    current shape and is set through its setter, which checks it.
+    """
+
+    rest = Fixed("the plant's model was built from it")
+    closed = Fixed("the plant's model was built for it")
+    free = Fixed("the plant's solver was set up for these free nodes")
+    _constrained = Fixed("the plant's solver was set up for these constrained nodes")
 
     def __init__(
         self, rest: ArrayLike, constrained: Sequence[int] | Rig, closed: bool = False
@@ -88,20 +110,33 @@ class _Plant:
         self.rest = frozen(c)
         self.closed = bool(closed)
         n = len(self.rest)
-        self.constrained = as_nodes(constrained, "constrained", n)
+        self._constrained = tuple(as_nodes(constrained, "constrained", n))
         check_pinned(self.rest, self.constrained, closed=self.closed)
         mask = np.ones(n, dtype=bool)
         mask[self.constrained] = False
-        self.free = np.flatnonzero(mask)
+        self.free = frozen(np.flatnonzero(mask))
         self._shape = self.rest.copy()
         # the rest shape's part of the triad scales, computed once (scales() runs every step)
         self._triads = triads(n, self.closed)
         self._rest_terms = _rest_terms(self.rest, self._triads)
 
     @property
+    def constrained(self) -> list[int]:
+        """The held and anchored nodes, in the order :meth:`equilibrium` takes their positions
+        (a new list at every read: the plant's own cannot be changed through it)."""
+        return list(self._constrained)
+
+    @property
     def shape(self) -> NDArray[np.float64]:
-        """The current shape ``(n, 2)`` (the warm start of the next solve)."""
-        return self._shape
+        """The current shape ``(n, 2)`` (the warm start of the next solve), read-only.
+
+        A view that cannot be written to: the plant's own shape changes only through
+        :meth:`equilibrium`, :meth:`reset` or this property's setter (which checks the
+        shape), never by writing into the array it returns.
+        """
+        view = self._shape.view()
+        view.flags.writeable = False
+        return view
 
     @shape.setter
     def shape(self, q: ArrayLike) -> None:
@@ -180,19 +215,47 @@ def fd_equilibrium_jacobian(
     -------
     numpy.ndarray
         ``(len(measure(q)), len(x))`` Jacobian.
+
+    Raises
+    ------
+    ValueError
+        If ``plant`` is not a simulated rod, ``positions``, ``measure`` or
+        ``difference`` is not a function, ``h`` is not a positive finite number or
+        is below the round-off of ``x`` (``x + h == x``: the differences would be
+        zero), ``x`` is empty or not finite and real, or ``shape`` is not the
+        plant's size. The plant's shape is restored even if a solve raises.
     """
-    q0 = np.array(shape, dtype=float)
-    x0 = np.asarray(x, dtype=float).ravel()
-    saved = plant.shape.copy()
+    for attr in ("shape", "equilibrium", "constrained"):
+        if not hasattr(plant, attr):
+            raise ValueError(
+                f"plant must be a simulated rod (asap.ARAPRod, ElasticRod, ...), got "
+                f"{type(plant).__name__}: it has no {attr!r}"
+            )
+    for name, fn in (("positions", positions), ("measure", measure), ("difference", difference)):
+        if fn is not None and not callable(fn):
+            raise ValueError(f"{name} must be a function, got {type(fn).__name__}")
+    h = as_positive(h, "the finite-difference step h")
+    q0 = as_points(shape, "shape (the equilibrium to linearise at)", n=len(plant.shape))
+    x0 = as_array(x, "x (the coordinates to perturb)").ravel()
+    if not x0.size:
+        raise ValueError("x (the coordinates to perturb) is empty: give at least one coordinate")
+    if np.any(x0 + h == x0):
+        raise ValueError(
+            f"the step h = {h:g} is below the round-off of x (up to {np.abs(x0).max():.3g}): "
+            "x + h equals x, so the differences would be zero; use a larger h"
+        )
+    saved = np.array(plant.shape)
     cols = []
-    for j in range(x0.size):
-        out = []
-        for sign in (1.0, -1.0):
-            xj = x0.copy()
-            xj[j] += sign * h
-            plant.shape = q0.copy()
-            out.append(np.asarray(measure(plant.equilibrium(positions(xj))), dtype=float))
-        d = out[0] - out[1] if difference is None else difference(out[0], out[1])
-        cols.append(d / (2.0 * h))
-    plant.shape = saved
+    try:
+        for j in range(x0.size):
+            out = []
+            for sign in (1.0, -1.0):
+                xj = x0.copy()
+                xj[j] += sign * h
+                plant.shape = q0.copy()
+                out.append(np.asarray(measure(plant.equilibrium(positions(xj))), dtype=float))
+            d = out[0] - out[1] if difference is None else difference(out[0], out[1])
+            cols.append(d / (2.0 * h))
+    finally:
+        plant.shape = saved
     return np.column_stack(cols)

@@ -24,11 +24,12 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._checks import as_finite_number, as_points, as_positive
+from .._checks import Fixed, as_finite_number, as_points, as_positive
 from ..geometry import S
 from ..rig import Rig
 from ._newton import EPS, _NewtonPlant
-from .stiffness import EA, EI
+from .stiffness import EA as _EA
+from .stiffness import EI as _EI
 
 __all__ = ["MAX_STIFFNESS_RATIO", "ElasticRod"]
 
@@ -76,8 +77,9 @@ class ElasticRod(_NewtonPlant):
     max_iter : int, optional
         Newton iterations per solve, at least 1.
     strict : bool, optional
-        Raise :class:`asap.PlantError` when a solve does not converge (default);
-        with False, return the finite iterate of lowest energy with ``converged = False``.
+        Raise :class:`asap.PlantError` when a solve does not converge, or ends on a
+        saddle it cannot leave (default); with False, return the finite iterate of
+        lowest energy with ``converged = False`` (or the saddle with ``saddle = True``).
 
     Raises
     ------
@@ -86,15 +88,25 @@ class ElasticRod(_NewtonPlant):
         not positive, ``max_iter`` not a positive integer, ``strict`` not a
         bool, or ``EA h^2 / EI`` lies outside
         ``[1 / MAX_STIFFNESS_RATIO, MAX_STIFFNESS_RATIO]``.
+
+    Notes
+    -----
+    ``EA``, ``EI`` and ``weight`` are fixed at construction (the element stiffnesses
+    and loads are computed from them: assigning them later is refused); ``tol``,
+    ``max_iter`` and ``strict`` may be changed and apply from the next solve.
     """
+
+    EA = Fixed("every edge's stretching stiffness was computed from it")
+    EI = Fixed("every hinge's bending stiffness and the force unit were computed from it")
+    weight = Fixed("the nodal loads were computed from it")
 
     def __init__(
         self,
         rest: ArrayLike,
         constrained: Sequence[int] | Rig,
         closed: bool = False,
-        EA: float = EA,
-        EI: float = EI,
+        EA: float = _EA,
+        EI: float = _EI,
         weight: float = 0.0,
         forces: ArrayLike | None = None,
         tol: float = 1e-10,

@@ -48,13 +48,19 @@ more than a factor of two. A settle stops when no node moved
 more than ``tol`` [m] in the last step. Near a buckling point, or with the
 rod pulled taut, the softest mode is far softer than that regularisation: the
 steps then shrink slowly, and a settle can stop (a step moved less than
-``tol``) well before the shape is at its equilibrium.
+``tol``) well before the shape is at its equilibrium. So a settle is called
+converged only if its force balance holds too (the largest net force on a free
+node at most ``force_tol``) and no edge collapsed; and
+a rod that stopped on a saddle (a straight rod pushed end to end: MuJoCo's
+steps keep it straight) is told by the sign of MuJoCo's stiffness
+(:attr:`MujocoRod.saddle`, :meth:`MujocoRod.is_saddle`). Neither test changes
+the shape a settle reaches.
 
 Warm start. A settle starts from the current shape moved by a linear response
 to the motion of the constrained nodes: ASAP's (the equilibrium behind eq. (9)),
 or, after a slow settle, MuJoCo's own. A settle that took more than
 ``refresh_after`` steps caches :meth:`MujocoRod.equilibrium_jacobian` at its
-end (it costs about as much as 30 steps); the next settles start from that
+end (for a rod of 40 nodes it costs about as much as 30 steps); the next settles start from that
 Jacobian's prediction, until one of them takes more than ``keep_within`` steps
 (the cached Jacobian no longer predicts well) and ASAP's response is used
 again. :meth:`MujocoRod.reset` drops the cache; setting :attr:`shape` does not
@@ -69,34 +75,76 @@ with ``H`` and ``B`` the central differences of MuJoCo's forces at the
 current shape over the joints and the constrained positions (no settle is
 run, so it does not inherit the settles' ``tol``). A joint's force depends
 only on the joints of nearby nodes, so joints far enough apart are moved
-together in one difference (about 25 groups of the 111 joints of a 40-node
-rod), found once per plant from one full difference at a generic shape.
+together in one difference (about 30 groups of the 111 joints of a 40-node
+rod), found once per plant: up to :data:`DENSE_JOINTS` joints from one full
+difference at a generic shape and solved densely, beyond from strided
+differences and solved as a sparse matrix, in time and memory linear in the
+number of nodes.
 
 Failures. MuJoCo answers an unstable simulation (a non-finite or huge
 acceleration, position or velocity) with a warning and silently resets the
 state to ``qpos0``, the rest shape (it also prints the warning and appends it
 to ``MUJOCO_LOG.TXT`` in the working directory). Every settle watches MuJoCo's warning
 counters and raises :class:`asap.PlantError` instead. A settle that reaches
-``max_steps`` raises :class:`asap.PlantError` too, or, with
-``strict=False``, returns the last shape with ``converged`` False.
+``max_steps``, whose force balance does not hold, in which an edge collapsed or
+that ends on a saddle raises :class:`asap.PlantError` too, saying which, or,
+with ``strict=False``, returns the shape with ``converged`` False (or
+``saddle`` True).
 """
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_number, as_positive, dofs
+from .._checks import (
+    Checked,
+    Fixed,
+    as_count,
+    as_flag,
+    as_optional_count,
+    as_positive,
+    dofs,
+)
 from ..rig import Rig
 from .asap_rod import ASAPRod
 from .base import PlantError, _as_flag, _Plant
-from .stiffness import EA, EI
+from .stiffness import EA as _EA
+from .stiffness import EI as _EI
 
-__all__ = ["MujocoRod"]
+__all__ = ["COLLAPSED", "DENSE_JOINTS", "FORCE_MARGIN", "ROUNDOFF", "MujocoRod"]
+
+#: The default force tolerance of a settle is ``FORCE_MARGIN tol (EI / L^3 + T / L)`` [N]: the
+#: force that moves the rod by ``FORCE_MARGIN tol`` against its bending stiffness (``EI / L^3``)
+#: and the geometric stiffness of its largest tension ``T`` (see :class:`MujocoRod`'s
+#: ``force_tol``). Settles to ``tol`` of the book's rods (10 to 40 nodes, ``tol`` from 1e-11 to
+#: 1e-4 m, slack, buckled or taut) leave at most a ninth of it; a settle that stopped because
+#: its regularization dwarfs the rod's stiffness (``regularization = 1e4`` on a 1 m rod) leaves
+#: five times it.
+FORCE_MARGIN = 5000.0
+
+#: An edge shorter than this fraction of its rest length has collapsed: MuJoCo's tendon has
+#: no direction there and exerts no force, so the settle is no equilibrium of the rod.
+COLLAPSED = 1e-3
+
+#: Up to this many joints MuJoCo's stiffness is a dense matrix (the differences found joint by
+#: joint, a dense solve); beyond it a sparse one, found with strided differences and solved
+#: by a sparse LU, so that :meth:`MujocoRod.equilibrium_jacobian` takes time and memory
+#: linear in the number of nodes.
+DENSE_JOINTS = 600
+
+_EPS = float(np.finfo(float).eps)
+
+#: The force balance is not asked below ``ROUNDOFF eps |q| k``, the force a position error of a
+#: few units in the last place makes through the stiffest edge (``k = EA / l + EI / l^3``).
+ROUNDOFF = 32.0
 
 _INSTALL = (
     "asap.plants.MujocoRod needs MuJoCo, which is not installed: pip install asap[mujoco] "
@@ -113,11 +161,45 @@ def _num(x: float) -> str:
     return f"{float(x):.17g}"
 
 
+def _banded_positive_definite(ab: NDArray[np.float64]) -> bool:
+    """Whether the symmetric banded matrix in LAPACK's upper storage ``ab`` (``(bw + 1, n)``,
+    ``ab[bw + i - j, j] = A[i, j]`` for ``i <= j``) has a Cholesky factor.
+
+    The factorisation ``A = U^T U`` column by column in NumPy, O(n bw^2): LAPACK's banded
+    Cholesky runs the same arithmetic, but through a threaded BLAS, whose threads can
+    wait on each other for seconds on a busy machine.
+    """
+    bw, n = ab.shape[0] - 1, ab.shape[1]
+    U = np.array(ab, dtype=float)
+    for j in range(n):
+        k0 = max(0, j - bw)
+        col = U[bw - (j - k0) : bw, j]  # U[k, j] for k = k0 .. j-1
+        d = U[bw, j] - float(col @ col)
+        if not d > 0.0:
+            return False
+        U[bw, j] = np.sqrt(d)
+        m = min(bw, n - 1 - j)
+        if not m:
+            continue
+        cols = np.arange(j + 1, j + 1 + m)
+        ks = np.arange(k0, j)
+        rows = bw + ks[:, None] - cols[None, :]  # U[k, c] in band storage
+        inside = rows >= 0
+        Ukc = np.where(inside, U[np.where(inside, rows, 0), cols[None, :]], 0.0)
+        U[bw + j - cols, cols] = (U[bw + j - cols, cols] - col @ Ukc) / U[bw, j]
+    return True
+
+
 def _step_count(value: Any, name: str) -> int:
-    steps = as_number(value, name)
-    if steps != int(steps) or steps < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(steps)
+    return as_count(value, f"{name} (a number of MuJoCo steps)", minimum=1)
+
+
+def _optional_positive(value: Any, name: str) -> float | None:
+    return None if value is None else as_positive(value, name)
+
+
+def _optional_flag(value: Any, name: str) -> bool | None:
+    return None if value is None else as_flag(value, name)
 
 
 class MujocoRod(_Plant):
@@ -126,8 +208,28 @@ class MujocoRod(_Plant):
     Follows :class:`asap.Plant` like :class:`asap.ElasticRod`, with the same
     meaning of ``EI`` and ``EA``; see the module docstring for the MJCF model
     and the settling scheme. ``steps`` and ``settle_time`` (seconds) give the
-    cost of the last :meth:`equilibrium`, ``converged`` and ``last_move`` its
-    outcome.
+    cost of the last :meth:`equilibrium`; ``converged``, ``residual``,
+    ``saddle`` and ``last_move`` its outcome.
+
+    Converged means in equilibrium: the last step moved no node by more than
+    ``tol`` *and* the force balance holds, the largest net force on a free node
+    (``residual`` [N]) being at most ``force_tol`` (by default
+    ``FORCE_MARGIN tol (EI / L**3 + T / L)``, ``L`` the rest length and ``T`` the
+    largest edge tension, 0 if no edge is stretched; never below the round-off
+    of MuJoCo's forces, see :data:`ROUNDOFF`), *and* no edge has collapsed (shorter than
+    :data:`COLLAPSED` of its rest length). A settle can stop on a small step
+    far from its equilibrium (a large ``regularization`` makes every step
+    small); the force balance tells.
+
+    A saddle (an equilibrium that is not stable, such as a straight rod pushed
+    end to end, which MuJoCo's steps do not make buckle) is told by the
+    stiffness: with ``saddle_check`` on, a converged settle of a rod in which
+    some edge carries a compression above ``pi**2 EI / (4 L**2)`` (Euler's load of
+    the whole rod as a cantilever: with less compression everywhere a rod does
+    not buckle) is tested for a negative eigenvalue of MuJoCo's stiffness
+    (central differences of its forces, as :meth:`equilibrium_jacobian` takes
+    them: about as much as 30 steps), and ``saddle`` says whether it stands on
+    one. The plant does not leave a saddle by itself; a strict one raises.
 
     Parameters
     ----------
@@ -156,8 +258,10 @@ class MujocoRod(_Plant):
         MuJoCo's time step [s] (with the velocities reset every step only
         ``M / h^2`` matters; kept at 1 so the vertex mass is that stiffness).
     strict : bool, optional
-        Whether a settle that reaches ``max_steps`` raises
-        :class:`asap.PlantError` (default) or returns with ``converged`` False.
+        Whether a settle that is not converged (it reached ``max_steps``, its
+        force balance does not hold, or an edge collapsed) or that ends on a
+        saddle raises :class:`asap.PlantError` (default), or returns with
+        ``converged`` False (``saddle`` True).
     refresh_after : int or None, optional
         A settle that takes more than this many steps caches MuJoCo's
         equilibrium Jacobian to warm-start the next settles (see the module
@@ -165,27 +269,57 @@ class MujocoRod(_Plant):
     keep_within : int, optional
         A settle warm-started from the cached Jacobian that takes more steps
         than this (and no more than ``refresh_after``) drops the cache.
+    force_tol : float or None, optional
+        The largest net force [N] a converged settle may leave on a free node.
+        ``None``: ``FORCE_MARGIN tol (EI / L**3 + T / L)`` at the settled shape
+        (see :data:`FORCE_MARGIN`), which follows ``tol``: a settle to a looser
+        ``tol`` is held to a looser balance.
+    saddle_check : bool or None, optional
+        Whether converged settles are tested for a saddle (see above); ``None``
+        (the default): when ``strict``. Without the test ``saddle`` is None
+        after a settle; :meth:`is_saddle` tests the current shape on request.
 
     Raises
     ------
     ValueError
-        If a stiffness, the radius, ``tol``, ``max_steps``, ``regularization``,
-        ``timestep``, ``refresh_after`` or ``keep_within`` is not positive and
-        finite (step counts: positive integers), if ``regularization *
-        timestep**2`` (the vertex mass) is below 1e-12, for a closed rod, or if
-        the constrained nodes do not pin the rod.
+        If a stiffness, the radius, ``tol``, ``regularization``, ``timestep`` or
+        ``force_tol`` is not positive and finite, a step count (``max_steps``,
+        ``refresh_after``, ``keep_within``) is not an integer of at least 1, a
+        flag is not a bool, if ``regularization * timestep**2`` (the vertex mass)
+        is below 1e-12, for a closed rod, or if the constrained nodes do not pin
+        the rod.
     ImportError
         If MuJoCo is not installed.
+
+    Notes
+    -----
+    ``EI``, ``EA``, ``radius``, ``regularization`` and ``timestep`` are compiled
+    into MuJoCo's model: assigning them later is refused. ``tol``, ``max_steps``,
+    ``strict``, ``refresh_after``, ``keep_within``, ``force_tol`` and
+    ``saddle_check`` are checked when set and apply from the next settle.
 
     Examples
     --------
     >>> import asap
-    >>> rest = asap.straight_rod(40, 0.8)
+    >>> rest = asap.imperfect_rest(asap.straight_rod(40, 0.8))  # a micrometre off straight
     >>> rod = asap.plants.MujocoRod(rest, asap.Rig.both_ends(40))
     >>> q = rod.equilibrium([[0.0, 0.0], [0.7, 0.1]])
-    >>> rod.converged
-    True
+    >>> rod.converged, rod.saddle
+    (True, False)
     """
+
+    EI = Fixed("it is compiled into MuJoCo's model, as Young's modulus of the flex")
+    EA = Fixed("it is compiled into MuJoCo's model, as the tendons' stiffness")
+    radius = Fixed("it is compiled into MuJoCo's model")
+    regularization = Fixed("it is compiled into MuJoCo's model, as the vertex masses")
+    timestep = Fixed("it is compiled into MuJoCo's model")
+    tol = Checked(as_positive)
+    max_steps = Checked(_step_count)
+    keep_within = Checked(_step_count)
+    refresh_after = Checked(lambda v, name: as_optional_count(v, name, minimum=1))
+    strict = Checked(as_flag)
+    force_tol = Checked(_optional_positive)
+    saddle_check = Checked(_optional_flag)
 
     def __init__(
         self,
@@ -193,8 +327,8 @@ class MujocoRod(_Plant):
         constrained: Sequence[int] | Rig,
         closed: bool = False,
         *,
-        EI: float = EI,
-        EA: float = EA,
+        EI: float = _EI,
+        EA: float = _EA,
         radius: float = 0.005,
         tol: float = 1e-6,
         max_steps: int = 5000,
@@ -203,6 +337,8 @@ class MujocoRod(_Plant):
         strict: bool = True,
         refresh_after: int | None = 100,
         keep_within: int = 15,
+        force_tol: float | None = None,
+        saddle_check: bool | None = None,
     ) -> None:
         super().__init__(rest, constrained, closed)
         if self.closed:
@@ -213,15 +349,15 @@ class MujocoRod(_Plant):
         self.EI = as_positive(EI, "EI")
         self.EA = as_positive(EA, "EA")
         self.radius = as_positive(radius, "radius")
-        self.tol = as_positive(tol, "tol")
+        self.tol = tol
         self.regularization = as_positive(regularization, "regularization")
         self.timestep = as_positive(timestep, "timestep")
-        self.max_steps = _step_count(max_steps, "max_steps")
-        self.refresh_after = (
-            None if refresh_after is None else _step_count(refresh_after, "refresh_after")
-        )
-        self.keep_within = _step_count(keep_within, "keep_within")
+        self.max_steps = max_steps
+        self.refresh_after = refresh_after
+        self.keep_within = keep_within
         self.strict = _as_flag(strict, "strict")
+        self.force_tol = force_tol
+        self.saddle_check = saddle_check
         if self.regularization * self.timestep**2 < 1e-12:
             raise ValueError(
                 "regularization * timestep**2 is the vertex mass MuJoCo integrates and must be at "
@@ -260,7 +396,15 @@ class MujocoRod(_Plant):
         self._mu = np.zeros(self.free.size)
         self._set_regularization(np.full(self.free.size, self.regularization))
         self.steps, self.settle_time, self.last_move = 0, 0.0, 0.0
-        self.converged = True
+        self.converged, self.residual, self.saddle = True, 0.0, False
+
+    def __copy__(self) -> MujocoRod:
+        """A shallow copy with a simulation of its own: MuJoCo's model and data are copied
+        (a settle writes into them), everything else is shared as a shallow copy shares."""
+        new = type(self).__new__(type(self))
+        new.__setstate__(self.__getstate__())
+        new._model, new._data, new._probe = copy.deepcopy((self._model, self._data, self._probe))
+        return new
 
     # -- the model -----------------------------------------------------------------------
     @property
@@ -364,7 +508,10 @@ class MujocoRod(_Plant):
         to the new constrained positions (ASAP's, or MuJoCo's cached
         equilibrium Jacobian after a slow settle: see the module docstring);
         then MuJoCo steps with the velocities zeroed before each step until no
-        node moves more than ``tol`` in a step.
+        node moves more than ``tol`` in a step. The settle is then judged (see
+        the class): ``converged`` if its force balance holds and no edge
+        collapsed, ``residual`` the largest net force on a free node [N], and,
+        with ``saddle_check``, ``saddle``.
 
         Parameters
         ----------
@@ -381,8 +528,10 @@ class MujocoRod(_Plant):
         ValueError
             If the positions are not ``(len(constrained), 2)`` finite numbers.
         asap.PlantError
-            If MuJoCo's simulation became unstable (MuJoCo would reset it), or if
-            the settle reached ``max_steps`` and ``strict`` is true.
+            If MuJoCo's simulation became unstable (MuJoCo would reset it), or, with
+            ``strict``, if the settle is not converged (it reached ``max_steps``,
+            its force balance does not hold or an edge collapsed) or ends on a
+            saddle; the message says which. The shape reached is kept.
         """
         t0 = time.perf_counter()
         p = self._positions(constrained_positions)
@@ -403,7 +552,9 @@ class MujocoRod(_Plant):
         warned = self._warning_count()
         q = guess
         converged, move, steps = False, np.inf, 0
-        while steps < self.max_steps:
+        if not slides.size:  # every node held: the shape is where the nodes are put
+            converged, move = True, 0.0
+        while steps < self.max_steps and not converged:
             steps += 1
             mu = self._tension_stiffness(q)
             if np.any((mu > 2.0 * self._mu) | (mu < 0.5 * self._mu)):
@@ -423,7 +574,7 @@ class MujocoRod(_Plant):
         if self._warning_count() != warned or not np.all(np.isfinite(q)):
             self._shape = prev
             self._warm = None
-            self.converged, self.steps = False, steps
+            self.converged, self.steps, self.saddle = False, steps, None
             self.settle_time = time.perf_counter() - t0
             raise PlantError(
                 f"MuJoCo's simulation of the rod became unstable in a settle of {steps} steps "
@@ -431,7 +582,7 @@ class MujocoRod(_Plant):
                 "the motion of the constrained nodes is too large"
             )
         self._shape = q
-        self.converged, self.steps, self.last_move = converged, steps, move
+        self.steps, self.last_move = steps, move
         if self.refresh_after is not None and steps > self.refresh_after:
             try:
                 self._warm = self.equilibrium_jacobian()
@@ -439,14 +590,101 @@ class MujocoRod(_Plant):
                 self._warm = None
         elif warm is not None and steps > self.keep_within:
             self._warm = None
+        problem = self._judge(q)
+        if not converged:
+            problem = "steps"
+        self.converged = problem is None
+        self.saddle = None
+        check = self.strict if self.saddle_check is None else self.saddle_check
+        if self.converged and check:
+            self.saddle = self._compressed(q) and self.is_saddle()
+            if self.saddle:
+                problem = "saddle"
         self.settle_time = time.perf_counter() - t0
-        if not converged and self.strict:
-            raise PlantError(
+        if problem is not None and self.strict:
+            raise PlantError(self._failure(problem, move, q))
+        return q.copy()
+
+    def _force_tolerance(self, q: NDArray[np.float64]) -> float:
+        """``force_tol``, or its default ``FORCE_MARGIN tol (EI / L^3 + T / L)`` at ``q`` [N]."""
+        if self.force_tol is not None:
+            return float(self.force_tol)
+        e = q[1:] - q[:-1]
+        tension = self.EA * (np.hypot(e[:, 0], e[:, 1]) - self._l) / self._l
+        length = self.rest_length()
+        stiffness = self.EI / length**3 + max(float(tension.max()), 0.0) / length
+        return FORCE_MARGIN * self.tol * stiffness
+
+    def _judge(self, q: NDArray[np.float64]) -> str | None:
+        """Why a settle that stopped on a small step is not an equilibrium, or None.
+
+        Sets :attr:`residual`. ``"collapsed"``: an edge shorter than
+        :data:`COLLAPSED` of its rest length; ``"forces"``: the force balance
+        does not hold.
+        """
+        e = q[1:] - q[:-1]
+        ratio = np.hypot(e[:, 0], e[:, 1]) / self._l
+        f = self._forces(self._data.qpos.copy(), self._data.mocap_pos.copy())
+        self.residual = float(np.abs(f[self._slides]).max()) if self._slides.size else 0.0
+        if float(ratio.min()) < COLLAPSED:
+            return "collapsed"
+        if not self.residual <= self._force_bound(q):
+            return "forces"
+        return None
+
+    def _force_bound(self, q: NDArray[np.float64]) -> float:
+        """The largest net force a converged settle may leave on a free node [N]: ``force_tol``
+        of the force scale, or the round-off floor of MuJoCo's forces if that is larger (a
+        position known to one unit in the last place, through the stiffest edge)."""
+        lmin = float(self._l.min())
+        stiffest = self.EA / lmin + self.EI / lmin**3
+        floor = ROUNDOFF * _EPS * max(float(np.abs(q).max()), self.rest_length()) * stiffest
+        return max(self._force_tolerance(q), floor)
+
+    def _compressed(self, q: NDArray[np.float64]) -> bool:
+        """Whether some edge carries a compression above ``pi^2 EI / (4 L^2)`` (a saddle is possible)."""
+        e = q[1:] - q[:-1]
+        tension = self.EA * (np.hypot(e[:, 0], e[:, 1]) - self._l) / self._l
+        return float(-tension.min()) > np.pi**2 * self.EI / (4.0 * self.rest_length() ** 2)
+
+    def _failure(self, problem: str, move: float, q: NDArray[np.float64]) -> str:
+        """The strict plant's sentence for a settle that is no (stable) equilibrium."""
+        if problem == "steps":
+            return (
                 f"MuJoCo's rod did not settle in {self.max_steps} steps (the last step still "
                 f"moved a node by {move:.3g} m > tol = {self.tol:g} m): raise max_steps or "
                 "regularization, or move the constrained nodes by less"
             )
-        return q.copy()
+        if problem == "collapsed":
+            e = q[1:] - q[:-1]
+            ratio = np.hypot(e[:, 0], e[:, 1]) / self._l
+            k = int(np.argmin(ratio))
+            return (
+                f"MuJoCo's rod settled with edge {k} (nodes {k} and {k + 1}) collapsed to "
+                f"{ratio[k]:.3g} of its rest length: its tendon has no direction there and "
+                "exerts no force, so the shape is no equilibrium of the rod. ASAP's warm "
+                "start shrinks the rod when its held nodes close in: move them in smaller "
+                "steps (or build the plant with strict=False)"
+            )
+        if problem == "forces":
+            bound = self._force_bound(q)
+            return (
+                f"MuJoCo's rod stopped on a small step ({move:.3g} m <= tol = {self.tol:g} m) "
+                f"but is not in equilibrium: a net force of {self.residual:.3g} N remains on a "
+                f"free node, more than the force balance allows ({bound:.3g} N, "
+                f"{'force_tol' if self.force_tol is not None else 'the default force_tol'}). "
+                "Its steps are small "
+                "because the regularization is large against the rod's stiffness: lower "
+                "regularization or tol (or build the plant with strict=False)"
+            )
+        return (
+            "MuJoCo's rod settled on a saddle: in equilibrium, but unstable (MuJoCo's "
+            "stiffness has a negative eigenvalue there), as a straight rod pushed end to end "
+            "is; MuJoCo's steps do not make it buckle. Perturb the rest shape "
+            "(asap.imperfect_rest with a larger amplitude), approach the held positions in "
+            "smaller steps, or use asap.ElasticRod, which leaves a saddle along its negative "
+            "curvature (or build the plant with strict=False)"
+        )
 
     # -- MuJoCo's stiffness ---------------------------------------------------------------
     def _forces(self, qpos: NDArray[np.float64], mocap: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -469,16 +707,39 @@ class MujocoRod(_Plant):
         h[self._qadr] = h[self._qadr + 1] = 1e-6 * self.rest_length()
         return h
 
+    def _joint_positions(self) -> NDArray[np.float64]:
+        """Where along the rod each joint sits: a node's index for its slides, an edge's
+        ``k + 1/2`` for its twist joint (the order of the strided differences)."""
+        m = self._model
+        pos = np.zeros(m.nv)
+        twist = 0.0
+        for j in range(m.njnt):
+            name = m.body(int(m.jnt_bodyid[j])).name
+            adr = int(m.jnt_dofadr[j])
+            if name.startswith("v"):
+                pos[adr] = float(name[1:])
+            else:  # the twist joints, one per edge in the order of the edges
+                pos[adr] = twist + 0.5
+                twist += 1.0
+        return pos
+
     def _fd_groups(self) -> list[tuple[NDArray[np.int_], list[NDArray[np.int_]]]]:
         """Joints whose central differences can share force evaluations, with the rows each one sets.
 
         A joint's force depends only on the joints of nearby nodes and edges, so
         joints whose columns of ``H`` share no row are perturbed together
         (Curtis, Powell and Reid's compression of a sparse Jacobian). The
-        pattern is that of one full central difference at a generic shape (the
-        rest with every joint moved by a seeded random amount), taken
-        symmetric; it depends only on the model's topology, and is found once
-        per plant, on first use.
+        pattern is found once per plant, on first use, at a generic shape (the
+        rest with every joint moved by a seeded random amount), and taken
+        symmetric. Up to :data:`DENSE_JOINTS` joints it is that of one full
+        central difference, joint by joint (every row a joint changes, even by
+        round-off); beyond, of strided differences at a shape a hundredth of a
+        segment from the rest: the joints of one kind (x, y, twist) every 24
+        positions along the rod moved together, each row that changes by more
+        than the round-off of its own force given to the nearest moved joint,
+        in O(n) force evaluations, and every pair of joints within three
+        positions of each other (the forces are local). The greedy colouring of
+        the columns is the same either way.
         """
         if self._groups is None:
             m = self._model
@@ -488,36 +749,109 @@ class MujocoRod(_Plant):
             generic = m.qpos0 + rng.uniform(-1.0, 1.0, nv) * 1e4 * h  # 1 % of L, 0.01 rad
             mocap = np.zeros((m.nmocap, 3))
             mocap[self._mocap, :2] = self.rest[self.constrained]
-            every_row = np.arange(nv)
-            one_at_a_time = [(np.array([j]), [every_row]) for j in range(nv)]
-            pattern = self._differences(generic, mocap, one_at_a_time) != 0.0
-            pattern |= pattern.T
-            pattern[np.arange(nv), np.arange(nv)] = True
+            if nv <= DENSE_JOINTS:
+                every_row = np.arange(nv)
+                one_at_a_time = [(np.array([j]), [every_row]) for j in range(nv)]
+                dense = self._differences(generic, mocap, one_at_a_time) != 0.0
+                rows, cols = np.nonzero(dense)
+            else:  # a generic shape a hundredth of a segment from the rest (1 % of L is many)
+                seg = float(self._l.mean())
+                generic = m.qpos0 + rng.uniform(-1.0, 1.0, nv) * np.where(
+                    h < 1e-6, 0.01, 0.01 * seg
+                )
+                generic[~np.isin(np.arange(nv), self._slides)] = (
+                    m.qpos0 + rng.uniform(-1.0, 1.0, nv) * 0.01
+                )[~np.isin(np.arange(nv), self._slides)]
+                rows, cols = self._strided_pattern(generic, mocap, h)
+            pattern = sp.coo_matrix(
+                (np.ones(rows.size, dtype=bool), (rows, cols)), shape=(nv, nv)
+            ).tocsc()
+            pattern = (pattern + pattern.T + sp.identity(nv, dtype=bool, format="csc")).tocsc()
+            pattern.sort_indices()
+            touched = [
+                pattern.indices[pattern.indptr[j] : pattern.indptr[j + 1]] for j in range(nv)
+            ]
             groups: list[list[int]] = []
             covered: list[NDArray[np.bool_]] = []
             for j in range(nv):  # greedy colouring: the first group none of whose rows j touches
-                for g, rows in zip(groups, covered):
-                    if not (rows & pattern[:, j]).any():
+                for g, cov in zip(groups, covered):
+                    if not cov[touched[j]].any():
                         g.append(j)
-                        rows |= pattern[:, j]
+                        cov[touched[j]] = True
                         break
                 else:
                     groups.append([j])
-                    covered.append(pattern[:, j].copy())
-            self._groups = [
-                (np.array(g), [np.flatnonzero(pattern[:, j]) for j in g]) for g in groups
-            ]
+                    cov = np.zeros(nv, dtype=bool)
+                    cov[touched[j]] = True
+                    covered.append(cov)
+            self._groups = [(np.array(g), [touched[j] for j in g]) for g in groups]
         return self._groups
 
-    def _differences(self, qpos, mocap, groups) -> NDArray[np.float64]:
+    def _strided_pattern(self, qpos, mocap, h) -> tuple[NDArray[np.int_], NDArray[np.int_]]:
+        """The sparsity pattern of ``H`` from strided central differences (see :meth:`_fd_groups`)."""
+        pos = self._joint_positions()
+        kind = np.zeros(pos.size, dtype=int)
+        kind[self._qadr + 1] = 1
+        twist = np.ones(pos.size, dtype=bool)
+        twist[self._slides] = False
+        kind[twist] = 2
+        stride = 24
+        rows_out, cols_out = [], []
+        x = qpos.copy()
+        slot = np.floor(pos).astype(int) % stride
+        for k in range(3):
+            for r in range(stride):
+                cols = np.flatnonzero((kind == k) & (slot == r))
+                if not cols.size:
+                    continue
+                x[cols] = qpos[cols] + h[cols]
+                fp = self._forces(x, mocap)
+                x[cols] = qpos[cols] - h[cols]
+                fm = self._forces(x, mocap)
+                x[cols] = qpos[cols]
+                # a change above the round-off of the row's own force is a coupling
+                change = np.abs(fp - fm)
+                rows = np.flatnonzero(change > 1e3 * _EPS * np.maximum(np.abs(fp), np.abs(fm)))
+                if not len(rows):
+                    continue
+                # each changed row to the nearest moved joint along the rod
+                order = np.argsort(pos[cols])
+                sorted_pos = pos[cols][order]
+                at = np.clip(np.searchsorted(sorted_pos, pos[rows]), 1, max(cols.size - 1, 1))
+                left = np.clip(at - 1, 0, cols.size - 1)
+                right = np.clip(at, 0, cols.size - 1)
+                pick = np.where(
+                    np.abs(sorted_pos[left] - pos[rows]) <= np.abs(sorted_pos[right] - pos[rows]),
+                    left,
+                    right,
+                )
+                rows_out.append(np.asarray(rows))
+                cols_out.append(cols[order][pick])
+        # and every pair of joints within 3 positions of each other (a node's force depends on
+        # the nodes and edges next to it, whatever the shape)
+        order = np.argsort(pos, kind="stable")
+        ps = pos[order]
+        reach = int((np.searchsorted(ps, ps + 3.0, side="right") - np.arange(ps.size)).max())
+        for shift in range(1, reach):
+            a, b = order[:-shift], order[shift:]
+            near = np.abs(pos[a] - pos[b]) <= 3.0
+            rows_out += [a[near], b[near]]
+            cols_out += [b[near], a[near]]
+        return np.concatenate(rows_out), np.concatenate(cols_out)
+
+    def _differences(self, qpos, mocap, groups) -> NDArray[np.float64] | sp.csc_matrix:
         """``-df/dqpos`` by central differences, the joints of each group moved together.
 
         ``groups`` pairs the joints moved together with the rows each one sets
-        (see :meth:`_fd_groups`); other entries are zero.
+        (see :meth:`_fd_groups`); other entries are zero. Dense up to
+        :data:`DENSE_JOINTS` joints (and for the joint-by-joint pattern itself),
+        sparse beyond.
         """
         nv = self._model.nv
         h = self._fd_steps()
-        H = np.zeros((nv, nv))
+        dense = nv <= DENSE_JOINTS or len(groups) == nv
+        H = np.zeros((nv, nv)) if dense else None
+        I, J, V = [], [], []
         x = qpos.copy()
         for cols, rows in groups:
             x[cols] = qpos[cols] + h[cols]
@@ -526,16 +860,26 @@ class MujocoRod(_Plant):
             fm = self._forces(x, mocap)
             x[cols] = qpos[cols]
             for j, r in zip(cols, rows):
-                H[r, j] = (fm[r] - fp[r]) / (2.0 * h[j])
-        return H
+                if dense:
+                    H[r, j] = (fm[r] - fp[r]) / (2.0 * h[j])
+                else:
+                    I.append(r)
+                    J.append(np.full(len(r), j))
+                    V.append((fm[r] - fp[r]) / (2.0 * h[j]))
+        if dense:
+            return H
+        return sp.csc_matrix(
+            (np.concatenate(V), (np.concatenate(I), np.concatenate(J))), shape=(nv, nv)
+        )
 
-    def _stiffness(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _stiffness(self) -> tuple[NDArray[np.float64] | sp.csc_matrix, NDArray[np.float64]]:
         """``H = -df/dqpos`` (symmetrised) and ``B = df/d(constrained positions)`` at MuJoCo's state.
 
         Central differences of :meth:`_forces` (every joint is one degree of
         freedom, so ``qpos`` and the forces share their indices), the joints of
         one of :meth:`_fd_groups` moved together: each column is the one a
         difference of that joint alone gives, at a fifth of the evaluations.
+        ``H`` is dense up to :data:`DENSE_JOINTS` joints, sparse beyond.
         """
         d = self._data
         qpos, mocap = d.qpos.copy(), d.mocap_pos.copy()
@@ -564,6 +908,16 @@ class MujocoRod(_Plant):
         counterpart of eq. (9) for MuJoCo's rod, as
         :meth:`asap.ElasticRod.equilibrium_jacobian` is for the elastic rod.
 
+        Cost: ``H`` takes two force evaluations per group of joints moved
+        together (about 35 groups, whatever the rod's length) and ``B`` four per
+        constrained node, each evaluation a quarter of a MuJoCo step: about as
+        much as 30 steps for a rod of 40 nodes held at two. The first call also
+        finds the groups: up to :data:`DENSE_JOINTS` joints (about 200 nodes)
+        one difference per joint and a dense solve (time quadratic and cubic in
+        the number of joints, memory quadratic), beyond it strided differences
+        and a sparse solve, linear in the number of nodes in time and memory
+        (besides the ``2n x 2n_c`` result).
+
         Returns
         -------
         numpy.ndarray
@@ -574,12 +928,54 @@ class MujocoRod(_Plant):
         PlantError
             If MuJoCo's stiffness at the current shape is singular.
         """
+        if not self.free.size:
+            return self._response(dofs(self.free), np.empty((0, 2 * len(self.constrained))))
         H, B = self._stiffness()
-        try:
-            X = np.linalg.solve(H, B)
-        except np.linalg.LinAlgError as exc:
-            raise PlantError("MuJoCo's stiffness is singular at the rod's current shape") from exc
+        if sp.issparse(H):
+            try:
+                X = spla.splu(sp.csc_matrix(H)).solve(B)
+            except RuntimeError as exc:
+                raise PlantError(
+                    "MuJoCo's stiffness is singular at the rod's current shape"
+                ) from exc
+            if not np.all(np.isfinite(X)):
+                raise PlantError("MuJoCo's stiffness is singular at the rod's current shape")
+        else:
+            try:
+                X = np.linalg.solve(H, B)
+            except np.linalg.LinAlgError as exc:
+                raise PlantError(
+                    "MuJoCo's stiffness is singular at the rod's current shape"
+                ) from exc
         return self._response(dofs(self.free), X[self._slides])
+
+    def is_saddle(self) -> bool:
+        """Whether the current shape is a saddle: MuJoCo's stiffness there has a negative eigenvalue.
+
+        ``H`` as :meth:`equilibrium_jacobian` takes it (so it costs about as much
+        as 30 steps); an eigenvalue below ``-1e-9`` of its largest diagonal entry
+        counts (the twist joints of a planar rod leave a zero one). Tested by a
+        Cholesky factorisation of ``H`` shifted by that threshold, of the matrix
+        in reverse Cuthill-McKee order as a banded one: linear in the number of
+        nodes.
+
+        Returns
+        -------
+        bool
+            True if the rod stands on a saddle.
+        """
+        if not self.free.size:
+            return False
+        H, _ = self._stiffness()
+        H = sp.csr_matrix(H)
+        shift = 1e-9 * max(float(np.abs(H.diagonal()).max()), np.finfo(float).tiny)
+        order = np.argsort(self._joint_positions(), kind="stable")  # along the rod: banded
+        P = (H[order][:, order] + shift * sp.identity(H.shape[0], format="csr")).tocoo()
+        bw = int(np.max(P.col - P.row)) if P.nnz else 0
+        ab = np.zeros((bw + 1, P.shape[0]))
+        upper = P.col >= P.row
+        ab[bw + P.row[upper] - P.col[upper], P.col[upper]] = P.data[upper]
+        return not _banded_positive_definite(ab)
 
     def reset(self) -> None:
         """Return to the rest shape (MuJoCo's state too; the next settle starts there)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 from collections.abc import Callable, Iterable, Sequence
@@ -15,10 +16,24 @@ from asapbook.report import Table
 from asapbook.stats import bootstrap_median, holm, mcnemar, wilson_interval
 
 from .protocol import CONDITIONS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
-from .tasks import BUDGETS, PLANTS, STEP_BUDGET, TEST_SEED, TUNING_SEED, Settings, Task
+from .tasks import (
+    BUDGETS,
+    FAMILIES,
+    PLANTS,
+    STEP_BUDGET,
+    TEST_SEED,
+    TUNING_SEED,
+    Settings,
+    Task,
+    _is_finite,
+    _is_int,
+    _is_number,
+    _read_json,
+)
 
 __all__ = [
     "DETERMINISTIC_FIELDS",
+    "OPTIONAL_KEYS",
     "RESULT_KEYS",
     "TIMING_FIELDS",
     "Result",
@@ -80,10 +95,6 @@ TIMING_FIELDS = ("step_time_us", "run_time_s")
 """Result fields that are measured times (they differ from run to run and machine to machine)."""
 
 _RESULT_FIELDS = {f.name: f.type for f in fields(Result)}
-
-
-def _is_number(v: object) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _is_list_of(typ: type) -> Callable[[object], bool]:
@@ -183,57 +194,335 @@ def results_payload(
 
 
 def write_results(payload: dict, path: str) -> None:
-    """Write a results payload (:func:`results_payload`) as JSON, after checking it."""
+    """Write a results payload (:func:`results_payload`) as JSON, after checking it whole
+    (as :func:`load_results` does; nothing is written if a check fails)."""
     _check_payload(payload, path)
     with open(path, "w") as fh:
         json.dump(payload, fh)
 
 
+#: Top-level entries a results file may have besides :data:`RESULT_KEYS`.
+OPTIONAL_KEYS = ("machine", "wall_time_s", "tuning_time_s", "compute_time_s")
+
+#: The keys of a row of the headline table (:func:`summarise`), besides one
+#: ``success_<budget>`` per budget.
+_TABLE_KEYS = (
+    "plant", "controller", "condition", "tasks", "median_steps", "median_final_error_mm",
+    "median_step_time_us", "sensed_nodes",
+)  # fmt: skip
+
+_RUN_BOOLS = ("success", "blocked")
+_RUN_INTS = ("task", "steps", "sensed_nodes", "unsettled")
+_RUN_NUMBERS = ("final_error", "path_length", "max_stretch", "max_compression", *TIMING_FIELDS)
+_RUN_STRINGS = ("plant", "family", "controller", "condition", "split")
+
+
+def _names(v: object, valid: Sequence[str]) -> bool:
+    return (
+        isinstance(v, list)
+        and bool(v)
+        and all(isinstance(x, str) and x in valid for x in v)
+        and len(set(v)) == len(v)
+    )
+
+
+def _run_label(r: dict) -> str:
+    """``(arap test task 3, asap, clean)``, from whatever of those a run holds as strings."""
+    parts = [r.get(k) for k in ("plant", "split")]
+    words = " ".join(str(x) for x in parts if isinstance(x, str))
+    task = r.get("task")
+    if _is_int(task):
+        words = f"{words} task {task}".strip()
+    rest = [r.get(k) for k in ("controller", "condition")]
+    words = ", ".join([w for w in [words] if w] + [x for x in rest if isinstance(x, str)])
+    return f" ({words})" if words else ""
+
+
+def _check_run(r: object, i: int, path: str, ctx: dict) -> tuple:
+    """One run of a results file, checked whole; returns its key (plant, split, task, ...)."""
+    if not isinstance(r, dict) or set(r) != set(_RESULT_FIELDS):
+        got = sorted(r) if isinstance(r, dict) else type(r).__name__
+        raise ValueError(f"{path}: run {i} must have the keys {sorted(_RESULT_FIELDS)}, got {got}")
+    label = _run_label(r)
+    for key in _RUN_BOOLS:
+        if not isinstance(r[key], bool):
+            raise ValueError(f"{path}: run {i} has a non-boolean {key!r}{label}")
+    for key in _RUN_INTS:
+        if not _is_int(r[key]):
+            raise ValueError(f"{path}: run {i} has a non-integer {key!r}{label}")
+    for key in _RUN_NUMBERS:
+        if not _is_number(r[key]):
+            raise ValueError(f"{path}: run {i} has a non-numeric {key!r}{label}")
+        if not math.isfinite(r[key]) or r[key] < 0:
+            raise ValueError(
+                f"{path}: run {i} has {key!r} = {r[key]!r}{label}: a finite number >= 0 was expected"
+            )
+    for key in _RUN_STRINGS:
+        if not isinstance(r[key], str):
+            raise ValueError(f"{path}: run {i} has a non-string {key!r}{label}")
+    for key, valid in (
+        ("plant", ctx["plants"]), ("controller", ctx["controllers"]),
+        ("condition", ctx["conditions"]), ("family", FAMILIES), ("split", ("tuning", "test")),
+    ):  # fmt: skip
+        if r[key] not in valid:
+            raise ValueError(
+                f"{path}: run {i} has {key!r} = {r[key]!r}{label}, not one of the file's "
+                f"{', '.join(map(str, valid))}"
+            )
+    bounds = {
+        "task": (0, None), "steps": (0, ctx["steps"]), "sensed_nodes": (1, ctx["n"]),
+        "unsettled": (0, r["steps"]),
+    }  # fmt: skip
+    for key, (lo, hi) in bounds.items():
+        if r[key] < lo or (hi is not None and r[key] > hi):
+            where = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
+            raise ValueError(f"{path}: run {i} has {key!r} = {r[key]}{label}: it must be {where}")
+    if r["max_compression"] > 1:
+        raise ValueError(
+            f"{path}: run {i} has 'max_compression' = {r['max_compression']!r}{label}: an edge "
+            "cannot shrink by more than its length (at most 1)"
+        )
+    if not isinstance(r["params"], dict) or not all(
+        isinstance(k, str) and _is_finite(v) for k, v in r["params"].items()
+    ):
+        raise ValueError(
+            f"{path}: run {i} has 'params' = {r['params']!r:.80}{label}: a dict of parameter "
+            "names to finite numbers was expected"
+        )
+    if r["success"] and r["final_error"] > ctx["tol"] * (1 + 1e-9):
+        raise ValueError(
+            f"{path}: run {i}{label} is a success with 'final_error' = {r['final_error']!r} m, "
+            f"above the success tolerance {ctx['tol']!r} m: a run stops only when it is within it"
+        )
+    if r["success"] and r["blocked"]:
+        raise ValueError(
+            f"{path}: run {i}{label} is both a success and 'blocked': a blocked run ended "
+            "without reaching its targets"
+        )
+    return (r["plant"], r["split"], r["task"], r["controller"], r["condition"])
+
+
 def _check_payload(payload: object, path: str) -> None:
+    """A results payload checked whole: every key, type, range and their consistency."""
     if not isinstance(payload, dict):
         raise ValueError(f"{path} is not a benchmark results file: a JSON object was expected")
     missing = [k for k in RESULT_KEYS if k not in payload]
     if missing:
         raise ValueError(f"{path} is not a benchmark results file: it lacks {', '.join(missing)}")
+    unknown = sorted(set(payload) - set(RESULT_KEYS) - set(OPTIONAL_KEYS))
+    if unknown:
+        raise ValueError(
+            f"{path}: unknown top-level key(s) {unknown}: a results file has "
+            f"{', '.join(RESULT_KEYS + OPTIONAL_KEYS)}"
+        )
     for key, (what, ok) in _PAYLOAD_TYPES.items():
         if not ok(payload[key]):
             raise ValueError(f"{path}: {key!r} must be {what}, got {payload[key]!r:.80}")
-    Settings.from_dict(payload["settings"])
+    try:
+        settings = Settings.from_dict(payload["settings"])
+    except ValueError as exc:
+        raise ValueError(f"{path}: 'settings': {exc}") from exc
+    tol = payload["success_tol"]
+    if not _is_finite(tol) or tol != settings.loop.tol:
+        raise ValueError(
+            f"{path}: 'success_tol' = {tol!r} must be the settings' loop tolerance "
+            f"{settings.loop.tol!r}"
+        )
+    budgets = payload["budgets"]
+    if not budgets or any(b < 1 for b in budgets) or budgets != sorted(set(budgets)):
+        raise ValueError(
+            f"{path}: 'budgets' must be increasing positive step counts, got {budgets}"
+        )
+    for key, valid in (("plants", PLANTS), ("controllers", CONTROLLERS)):
+        if not _names(payload[key], valid):
+            raise ValueError(
+                f"{path}: {key!r} must name some of {', '.join(valid)}, each once, got "
+                f"{payload[key]!r:.80}"
+            )
+    for name, cond in payload["conditions"].items():
+        ok = (
+            isinstance(cond, dict)
+            and set(cond) == {"noise", "delay"}
+            and _is_finite(cond["noise"])
+            and cond["noise"] >= 0
+            and _is_int(cond["delay"])
+            and cond["delay"] >= 0
+        )
+        if not ok:
+            raise ValueError(
+                f"{path}: condition {name!r} must be {{'noise': a finite number >= 0, 'delay': "
+                f"an integer >= 0}}, got {cond!r:.80}"
+            )
+    _check_tuning(payload, path)
+    for key in OPTIONAL_KEYS[1:]:
+        if key in payload:
+            v = payload[key]
+            if not _is_number(v) or not (v != v or (math.isfinite(v) and v >= 0)):
+                raise ValueError(f"{path}: {key!r} must be a number of seconds >= 0 (or NaN)")
+    if "machine" in payload and not isinstance(payload["machine"], dict):
+        raise ValueError(f"{path}: 'machine' must be a dict describing the machine")
     if not isinstance(payload["results"], list):
         raise ValueError(f"{path}: 'results' must be a list of runs")
+    ctx = {
+        "plants": payload["plants"], "controllers": payload["controllers"],
+        "conditions": list(payload["conditions"]), "steps": settings.loop.steps,
+        "n": settings.n, "tol": tol,
+    }  # fmt: skip
+    seen: dict = {}
     for i, r in enumerate(payload["results"]):
-        if not isinstance(r, dict) or set(r) != set(_RESULT_FIELDS):
-            got = sorted(r) if isinstance(r, dict) else type(r).__name__
+        key = _check_run(r, i, path, ctx)
+        if key in seen:
             raise ValueError(
-                f"{path}: run {i} must have the keys {sorted(_RESULT_FIELDS)}, got {got}"
+                f"{path}: run {i}{_run_label(r)} repeats run {seen[key]}: each task is run once "
+                "with each controller under each condition"
             )
-        for key in ("success", "blocked"):
-            if not isinstance(r[key], bool):
-                raise ValueError(f"{path}: run {i} has a non-boolean {key!r}")
-        for key in ("task", "steps", "sensed_nodes", "unsettled"):
-            if isinstance(r[key], bool) or not isinstance(r[key], int):
-                raise ValueError(f"{path}: run {i} has a non-integer {key!r}")
-        for key in ("final_error", "path_length", "max_stretch", "max_compression", *TIMING_FIELDS):
-            if isinstance(r[key], bool) or not isinstance(r[key], (int, float)):
-                raise ValueError(f"{path}: run {i} has a non-numeric {key!r}")
+        seen[key] = i
+    _check_table(payload, path)
+
+
+def _check_tuning(payload: dict, path: str) -> None:
+    """The tuning set-up, the sweeps and the chosen parameters of a results file."""
+    plants, controllers = payload["plants"], payload["controllers"]
     sw = payload["tuning_setup"]
     if not isinstance(sw, dict) or set(sw) != {"tasks", "seeds", "conditions", "steps", "grids"}:
         raise ValueError(
             f"{path}: 'tuning_setup' must give the tuning tasks, seeds, conditions, steps and grids"
         )
+    seeds = sw["seeds"]
+    ok = (
+        _is_int(sw["tasks"]) and sw["tasks"] >= 0
+        and isinstance(seeds, dict) and set(seeds) == {"tuning", "test"}
+        and all(_is_int(v) and v >= 0 for v in seeds.values())
+        and _is_int(sw["steps"]) and sw["steps"] >= 1
+        and isinstance(sw["conditions"], list)
+        and all(c in payload["conditions"] for c in sw["conditions"])
+    )  # fmt: skip
+    if not ok:
+        raise ValueError(
+            f"{path}: 'tuning_setup' must hold a count of tasks (>= 0), the seeds "
+            "{'tuning', 'test'} (integers >= 0), a step budget (>= 1) and conditions of the file"
+        )
+    grids = sw["grids"]
+    if not isinstance(grids, dict) or set(grids) != set(controllers):
+        raise ValueError(f"{path}: 'tuning_setup' grids must give one grid per controller")
+    for c, grid in grids.items():
+        if not isinstance(grid, dict) or not all(
+            isinstance(v, list) and v and all(_is_finite(x) for x in v) for v in grid.values()
+        ):
+            raise ValueError(
+                f"{path}: the tuning grid of {c!r} must map parameters to lists of finite numbers"
+            )
+    for key in ("sweeps", "chosen"):
+        if not set(payload[key]) <= set(plants):
+            raise ValueError(
+                f"{path}: {key!r} names a plant the file does not: {sorted(payload[key])}"
+            )
+    for p, by_controller in payload["chosen"].items():
+        if not isinstance(by_controller, dict) or not set(by_controller) <= set(controllers):
+            raise ValueError(
+                f"{path}: 'chosen' of {p!r} must map the file's controllers to parameters"
+            )
+        for c, params in by_controller.items():
+            if not isinstance(params, dict) or not all(
+                isinstance(k, str) and _is_finite(v) for k, v in params.items()
+            ):
+                raise ValueError(
+                    f"{path}: 'chosen' {p!r} {c!r} must map parameter names to finite numbers"
+                )
+    for p, by_controller in payload["sweeps"].items():
+        if not isinstance(by_controller, dict) or not set(by_controller) <= set(controllers):
+            raise ValueError(f"{path}: 'sweeps' of {p!r} must map the file's controllers to sweeps")
+        for c, by_param in by_controller.items():
+            if not isinstance(by_param, dict):
+                raise ValueError(f"{path}: 'sweeps' {p!r} {c!r} must map parameters to rows")
+            for name, rows in by_param.items():
+                for k, row in enumerate(rows if isinstance(rows, list) else [None]):
+                    ok = (
+                        isinstance(row, dict)
+                        and set(row) == {"value", "success_rate", "median_final_error"}
+                        and _is_finite(row["value"])
+                        and _is_finite(row["success_rate"])
+                        and 0 <= row["success_rate"] <= 1
+                        and _is_finite(row["median_final_error"])
+                        and row["median_final_error"] >= 0
+                    )
+                    if not ok:
+                        raise ValueError(
+                            f"{path}: 'sweeps' {p!r} {c!r} {name!r} row {k} must be "
+                            "{'value', 'success_rate' in [0, 1], 'median_final_error' >= 0}, "
+                            f"finite numbers; got {row!r:.80}"
+                        )
+
+
+def _check_table(payload: dict, path: str) -> None:
+    """The headline table: rows of the right keys and ranges, one per group of runs, counted right."""
+    counts: dict[tuple, int] = {}
+    for r in payload["results"]:
+        k = (r["plant"], r["controller"], r["condition"])
+        counts[k] = counts.get(k, 0) + 1
+    keys = set(_TABLE_KEYS) | {f"success_{b}" for b in payload["budgets"]}
+    seen = set()
+    for k, row in enumerate(payload["table"]):
+        if not isinstance(row, dict) or set(row) != keys:
+            got = sorted(row) if isinstance(row, dict) else type(row).__name__
+            raise ValueError(
+                f"{path}: 'table' row {k} must have the keys {sorted(keys)}, got {got}"
+            )
+        group = (row["plant"], row["controller"], row["condition"])
+        if group not in counts or group in seen:
+            raise ValueError(
+                f"{path}: 'table' row {k} is for {group}, which is no group of runs of the file "
+                "(or a second row for one)"
+            )
+        seen.add(group)
+        if row["tasks"] != counts[group]:
+            raise ValueError(
+                f"{path}: 'table' row {k} ({', '.join(group)}) counts {row['tasks']!r} tasks, "
+                f"but the file holds {counts[group]} runs of that group"
+            )
+        rates = [row[f"success_{b}"] for b in payload["budgets"]]
+        numbers = [row["median_final_error_mm"], row["median_step_time_us"], row["sensed_nodes"]]
+        ok = (
+            all(_is_finite(x) and 0 <= x <= 1 for x in rates)
+            and all(_is_finite(x) and x >= 0 for x in numbers)
+            and _is_number(row["median_steps"])
+            and (row["median_steps"] != row["median_steps"] or row["median_steps"] >= 0)
+        )
+        if not ok:
+            raise ValueError(
+                f"{path}: 'table' row {k} ({', '.join(map(str, group))}) holds a value out of "
+                "range: success rates in [0, 1], medians >= 0"
+            )
+    if seen != set(counts):
+        raise ValueError(
+            f"{path}: 'table' lacks a row for {sorted(set(counts) - seen)[0]}: one row per group "
+            "of runs"
+        )
 
 
 def load_results(path: str) -> dict:
-    """The stored benchmark: the JSON object written by :func:`write_results`, checked.
+    """The stored benchmark: the JSON object written by :func:`write_results`, checked whole.
+
+    The file must be bounded (size, depth, valid JSON, no key given twice: see
+    :func:`asapbook.benchmark.tasks.load_tasks`), and its content consistent: the
+    keys of :data:`RESULT_KEYS` (and the optional :data:`OPTIONAL_KEYS`, no
+    other), valid settings, a success tolerance equal to theirs, increasing
+    budgets, plants and controllers the benchmark knows, sensing conditions and a
+    tuning set-up of the right form, sweeps and chosen parameters of those plants
+    and controllers; every run with exactly the fields of :class:`Result`, of the
+    right types (integers, booleans and strings where they belong), finite and in
+    range (steps within the budget, nodes sensed on the rod, unsettled steps at
+    most the steps, no negative metric), of a plant, controller and condition of
+    the file, a success within the tolerance and never blocked, no run twice; and
+    one table row per group of runs, counting them.
 
     Raises
     ------
     ValueError
-        If a key is missing or has the wrong type, or a run has the wrong keys or
-        types; the message names the file and the key.
+        If any check fails; the message names the file, the run (its number,
+        task, controller and condition) or table row, and the key.
     """
-    with open(path) as fh:
-        payload = json.load(fh)
+    payload = _read_json(path, "a benchmark results file")
     _check_payload(payload, path)
     return payload
 

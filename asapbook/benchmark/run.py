@@ -9,6 +9,7 @@ from dataclasses import asdict
 
 import numpy as np
 
+from asap._checks import as_choice, as_count, as_flag, as_names, as_optional_count
 from asap.control import CONTROLLERS, make_controller
 from asap.loop import Record, simulate
 from asapbook.runner import Runner
@@ -22,6 +23,7 @@ from .tasks import (
     TUNING_SEED,
     Settings,
     Task,
+    check_rod_size,
     generate_tasks,
     make_plant,
 )
@@ -79,9 +81,20 @@ def run_one(
     Returns
     -------
     Result, or (Result, Record)
+
+    Raises
+    ------
+    ValueError
+        Before anything is built: if ``task`` is not a :class:`Task` (of a known
+        plant), ``controller`` or ``condition`` is unknown, ``settings`` is not a
+        :class:`Settings`, ``params`` is not a dict of parameters by name (the
+        oracle's plant is the run's own and cannot be given), ``seed`` or
+        ``steps`` is not a whole number, or ``return_record`` not a bool.
     """
-    if condition not in CONDITIONS:
-        raise ValueError(f"unknown condition {condition!r}: use one of {', '.join(CONDITIONS)}")
+    _check_run_args(task, controller, condition, settings, params)
+    seed = as_count(seed, "seed")
+    return_record = as_flag(return_record, "return_record")
+    steps = as_optional_count(steps, "steps (the step budget)")
     started = time.process_time()
     params = dict(params or {})
     rest = task.rest(settings)
@@ -126,6 +139,28 @@ def run_one(
     return (result, rec) if return_record else result
 
 
+def _check_run_args(task, controller, condition, settings, params) -> None:
+    """What :func:`run_one` is given, checked before anything is built."""
+    if not isinstance(task, Task):
+        raise ValueError(f"task must be an asapbook.benchmark.Task, got {type(task).__name__}")
+    as_choice(task.plant, "plant of the task", PLANTS)
+    as_choice(controller, "controller", CONTROLLERS)
+    if not isinstance(condition, str) or condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}: use one of {', '.join(CONDITIONS)}")
+    if not isinstance(settings, Settings):
+        raise ValueError(
+            f"settings must be an asapbook.benchmark.Settings, got {type(settings).__name__}"
+        )
+    if params is not None and (
+        not isinstance(params, dict) or not all(isinstance(k, str) for k in params)
+    ):
+        raise ValueError(
+            f"params must be a dict of the controller's parameters by name, got {params!r:.80}"
+        )
+    if params and "plant" in params:
+        raise ValueError("params cannot give the plant: the oracle reads the run's own plant")
+
+
 def replay(
     task: Task,
     controller: str,
@@ -140,7 +175,15 @@ def replay(
 
 
 def tuning_score(results: Sequence[dict]) -> tuple[float, float]:
-    """How a parameter value did on the tuning runs: ``(success rate, -median final error)``, to maximise."""
+    """How a parameter value did on the tuning runs: ``(success rate, -median final error)``, to maximise.
+
+    Raises
+    ------
+    ValueError
+        If there is no run (a rate of nothing is no score).
+    """
+    if not len(results):
+        raise ValueError("tuning_score needs at least one tuning run: there are no tuning tasks")
     return (
         float(np.mean([r["success"] for r in results])),
         -float(np.median([r["final_error"] for r in results])),
@@ -227,7 +270,27 @@ def tune(
     (dict, dict)
         ``chosen[plant][controller]`` parameters, and ``sweeps[plant][controller][param]``
         rows ``{"value", "success_rate", "median_final_error"}``.
+
+    Raises
+    ------
+    ValueError
+        If ``runner`` has no ``map``, ``controllers`` is not a list of known names,
+        ``tuning`` does not map known plants to non-empty lists of tasks, or ``log``
+        is not callable.
     """
+    if not callable(getattr(runner, "map", None)):
+        raise ValueError(f"runner must be an asapbook.runner.Runner, got {type(runner).__name__}")
+    controllers = as_names(controllers, "controllers", CONTROLLERS)
+    if not isinstance(tuning, dict) or not tuning:
+        raise ValueError("tuning must map each plant to its tuning tasks")
+    for p, ts in tuning.items():
+        as_choice(p, "plant", PLANTS)
+        if not isinstance(ts, list) or not ts or not all(isinstance(t, Task) for t in ts):
+            raise ValueError(
+                f"the tuning tasks of {p!r} must be a non-empty list of asapbook.benchmark.Task"
+            )
+    if log is not None and not callable(log):
+        raise ValueError(f"log must be a function or None, got {type(log).__name__}")
     say = log or (lambda _m: None)
     chosen = {
         p: {c: {name: DEFAULTS[name] for name in GRIDS[c]} for c in controllers} for p in tuning
@@ -300,10 +363,28 @@ def run_suite(
     Raises
     ------
     ValueError
-        If ``workers`` or ``scheduler`` is bad, or both are given.
+        Before anything runs: if ``tasks_per_plant`` or ``tuning_tasks`` is not an
+        integer of at least 1, ``plants`` or ``controllers`` is not a list of known
+        names (a bare string is refused), ``settings`` is not a :class:`Settings`
+        or makes the rod too short for a family (:func:`check_rod_size`), ``log``
+        is not callable, or ``workers`` or ``scheduler`` is bad, or both are given.
     RuntimeError
         If a run fails (``asapbook.runner.JobError``, a RuntimeError).
     """
+    # everything is checked before a suite is drawn or a worker started
+    tasks_per_plant = as_count(tasks_per_plant, "tasks_per_plant", minimum=1)
+    tuning_tasks = as_count(
+        tuning_tasks, "tuning_tasks (the controllers' parameters are tuned on them)", minimum=1
+    )
+    plants = as_names(plants, "plants", PLANTS)
+    controllers = as_names(controllers, "controllers", CONTROLLERS)
+    if not isinstance(settings, Settings):
+        raise ValueError(
+            f"settings must be an asapbook.benchmark.Settings, got {type(settings).__name__}"
+        )
+    check_rod_size(settings.n)
+    if log is not None and not callable(log):
+        raise ValueError(f"log must be a function or None, got {type(log).__name__}")
     say = log or (lambda _msg: None)
     runner = Runner(workers, scheduler, progress=log is not None)  # checks the arguments first
     t0 = time.perf_counter()

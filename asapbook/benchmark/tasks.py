@@ -20,6 +20,9 @@ Each plant has a tuning suite and a test suite drawn with different seeds
 from __future__ import annotations
 
 import json
+import math
+import os
+import re
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields
 
@@ -39,6 +42,8 @@ __all__ = [
     "BUDGETS",
     "FAMILIES",
     "IMPERFECTION",
+    "MAX_DEPTH",
+    "MAX_FILE_BYTES",
     "MAX_TASK_STRAIN",
     "PLANTS",
     "SETTINGS",
@@ -49,6 +54,7 @@ __all__ = [
     "WALK_LEGS",
     "Settings",
     "Task",
+    "check_rod_size",
     "drive",
     "generate_tasks",
     "load_tasks",
@@ -78,6 +84,12 @@ MAX_TASK_STRAIN = 0.005
 IMPERFECTION = 1e-6
 #: Draws :func:`generate_tasks` may reject per task before it gives up.
 MAX_DRAWS_PER_TASK = 50
+#: Largest task or results file :func:`load_tasks` and ``load_results`` read [bytes] (the
+#: stored benchmark's results file is about 6 MB).
+MAX_FILE_BYTES = 256 * 2**20
+#: Deepest nesting of lists and objects a task or results file may have (a results file
+#: needs 6: the sweeps of a plant's controller's parameter are rows of numbers).
+MAX_DEPTH = 8
 
 
 def _default_loop() -> LoopSettings:
@@ -202,7 +214,114 @@ _TASK_TYPES = {
 }  # fmt: skip
 
 
-def _task_from_dict(d: object, where: str) -> Task:
+# -- reading a file whole, and the checks of its values ------------------------------------
+
+_STRINGS = re.compile(rb'"(?:[^"\\]|\\.)*"')
+
+
+def _read_json(path: object, what: str) -> object:
+    """The JSON document at ``path``, read once it is seen to be bounded.
+
+    Refused, with a ValueError naming the file: a path that is not a string, a
+    missing or unreadable file, one larger than :data:`MAX_FILE_BYTES`, text that
+    is not UTF-8 or not JSON (with the line and column), an object with a key
+    given twice, and nesting deeper than :data:`MAX_DEPTH` (measured on the text,
+    before it is parsed, so that no depth exhausts Python's stack). ``what`` names
+    what the file should be (``"a task suite"``).
+    """
+    if not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"the path of {what} must be a string, got {type(path).__name__}")
+    try:
+        size = os.path.getsize(path)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read {what}: {exc.strerror or exc}") from exc
+    if size > MAX_FILE_BYTES:
+        raise ValueError(
+            f"{path} holds {size / 2**20:.1f} MB, more than MAX_FILE_BYTES = "
+            f"{MAX_FILE_BYTES / 2**20:.0f} MB: not {what}"
+        )
+    with open(path, "rb") as fh:
+        raw = fh.read()
+    bare = np.frombuffer(_STRINGS.sub(b'""', raw), dtype=np.uint8)
+    step = np.zeros(bare.size, dtype=np.int64)
+    step[(bare == ord("[")) | (bare == ord("{"))] = 1
+    step[(bare == ord("]")) | (bare == ord("}"))] = -1
+    depth = int(np.cumsum(step).max(initial=0))
+    if depth > MAX_DEPTH:
+        raise ValueError(
+            f"{path} nests lists and objects {depth} deep, more than MAX_DEPTH = {MAX_DEPTH}: "
+            f"not {what}"
+        )
+
+    def pairs(items: list) -> dict:
+        out: dict = {}
+        for key, value in items:
+            if key in out:
+                raise ValueError(f"{path}: the key {key!r} is given twice in one object")
+            out[key] = value
+        return out
+
+    try:
+        return json.loads(raw.decode("utf-8"), object_pairs_hook=pairs)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path} is not UTF-8 text: not {what}") from exc
+    except json.JSONDecodeError as exc:
+        raise ValueError(
+            f"{path} is not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno}): "
+            f"not {what}"
+        ) from exc
+
+
+def _is_int(v: object) -> bool:
+    """A JSON integer (not a bool)."""
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: object) -> bool:
+    """A JSON number (not a bool); NaN and infinity included."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_finite(v: object) -> bool:
+    """A finite JSON number."""
+    return _is_number(v) and math.isfinite(v)
+
+
+def _nodes(v: object, where: str, key: str, n: int, *, empty: bool) -> list[int]:
+    if not isinstance(v, list) or not all(_is_int(k) for k in v):
+        raise ValueError(f"{where}: task key {key!r} must be a list of node numbers, got {v!r:.80}")
+    if not v and not empty:
+        raise ValueError(f"{where}: task key {key!r} is empty: list at least one node")
+    bad = [k for k in v if not 0 <= k < n]
+    if bad:
+        raise ValueError(
+            f"{where}: task key {key!r} holds node {bad[0]}, not a node of the benchmark's rods "
+            f"(0..{n - 1})"
+        )
+    if len(set(v)) != len(v):
+        raise ValueError(f"{where}: task key {key!r} lists a node twice: {v}")
+    return v
+
+
+def _finite_rows(v: object, where: str, key: str, rows: int, cols: int) -> None:
+    ok = (
+        isinstance(v, list)
+        and len(v) == rows
+        and all(isinstance(r, list) and len(r) == cols and all(_is_number(x) for x in r) for r in v)
+    )
+    if not ok:
+        raise ValueError(
+            f"{where}: task key {key!r} must be {rows} row(s) of {cols} numbers, got {v!r:.80}"
+        )
+    if not all(math.isfinite(x) for r in v for x in r):
+        raise ValueError(f"{where}: task key {key!r} holds a NaN or infinite number")
+
+
+def _task_from_dict(d: object, where: str, n: int = 40) -> Task:
+    """A task of a suite file, checked whole: keys, types, finiteness, ranges and consistency.
+
+    ``n``: the number of nodes of the benchmark's rods (``Settings.n``).
+    """
     if not isinstance(d, dict):
         raise ValueError(f"{where}: a task must be a JSON object, got {type(d).__name__}")
     missing = sorted(set(_TASK_TYPES) - set(d))
@@ -224,7 +343,68 @@ def _task_from_dict(d: object, where: str) -> Task:
         raise ValueError(
             f"{where}: unknown plant {d['plant']!r}, family {d['family']!r} or split {d['split']!r}"
         )
-    return Task(**d)
+    if d["id"] < 0:
+        raise ValueError(f"{where}: task key 'id' must be >= 0, got {d['id']}")
+    if not math.isfinite(d["curvature"]) or abs(d["curvature"]) > 2 * math.pi:
+        raise ValueError(
+            f"{where}: task key 'curvature' (the rest arc's turning [rad]) must be finite and at "
+            f"most 2 pi in size, got {d['curvature']!r}"
+        )
+    servoed = _nodes(d["servoed"], where, "servoed", n, empty=False)
+    anchored = _nodes(d["anchored"], where, "anchored", n, empty=True)
+    if (d["gripped"] is None) == (d["grippers"] is None):
+        raise ValueError(
+            f"{where}: a task gives exactly one of 'gripped' (position grippers) and 'grippers' "
+            "(pose grippers); the other is null"
+        )
+    if d["gripped"] is not None:
+        held = _nodes(d["gripped"], where, "gripped", n, empty=False)
+        count, dof = len(held), 2
+        if not d["family"].endswith("ends"):
+            raise ValueError(
+                f"{where}: the family {d['family']!r} has pose grippers ('grippers'), not 'gripped'"
+            )
+    else:
+        pairs = d["grippers"]
+        if not pairs or not all(
+            isinstance(p, list) and len(p) == 2 and all(_is_int(k) for k in p) for p in pairs
+        ):
+            raise ValueError(
+                f"{where}: task key 'grippers' must be a non-empty list of node pairs [i, i + 1], "
+                f"got {pairs!r:.80}"
+            )
+        held = _nodes([k for p in pairs for k in p], where, "grippers", n, empty=False)
+        if any(abs(i - j) != 1 for i, j in pairs):
+            raise ValueError(
+                f"{where}: task key 'grippers' holds a pair that is not adjacent: {pairs}"
+            )
+        count, dof = len(pairs), 3
+        if d["family"].endswith("ends"):
+            raise ValueError(
+                f"{where}: the family {d['family']!r} has position grippers ('gripped'), not "
+                "'grippers'"
+            )
+    for key, nodes, others in (
+        ("servoed", servoed, set(held) | set(anchored)),
+        ("anchored", anchored, set(held)),
+    ):
+        both = sorted(set(nodes) & others)
+        if both:
+            raise ValueError(
+                f"{where}: task key {key!r} holds node {both[0]}, which has another role (held, "
+                "anchored or servoed): a node plays one role"
+            )
+    if not d["waypoints"]:
+        raise ValueError(f"{where}: task key 'waypoints' is empty: the drive needs a goal state")
+    for k, w in enumerate(d["waypoints"]):
+        _finite_rows(w, where, f"waypoints[{k}]", count, dof)
+    _finite_rows(d["targets"], where, "targets", len(servoed), 2)
+    task = Task(**d)
+    try:
+        task.rig.check(task.rest(Settings(n=n)), servoed=servoed)
+    except ValueError as exc:
+        raise ValueError(f"{where}: the task's grasp: {exc}") from exc
+    return task
 
 
 def make_plant(
@@ -272,12 +452,51 @@ def drive(
     return q
 
 
-def _grasp(family: str, n: int):
+#: Fewest servoed nodes a task of each family draws (``hard``: 3 or 4; the others 1 to 3).
+_FEWEST_SERVOED = {"hard": 3}
+
+
+def check_rod_size(n: int, families: Iterable[str] = FAMILIES) -> None:
+    """Refuse a rod too short for a family's tasks to be drawn at all.
+
+    A family's servoed nodes are drawn from the nodes its grippers and clamp leave,
+    at least 3 apart: ``hard`` needs room for 3 of them, the
+    other families for 1.
+
+    Raises
+    ------
+    ValueError
+        Naming the family and the smallest number of nodes it needs.
+    """
+    for family in families:
+        first, last = _pool_ends(family)
+        pool = n - first - last
+        need = 3 * (_FEWEST_SERVOED.get(family, 1) - 1) + 1
+        if pool < need:
+            smallest = need + first + last
+            raise ValueError(
+                f"Settings n = {n} is too small for the family {family!r}: its servoed nodes are "
+                f"drawn from {max(pool, 0)} free node(s), at least 3 apart and at least "
+                f"{_FEWEST_SERVOED.get(family, 1)} of them, which needs n >= {smallest}"
+            )
+
+
+def _pool_ends(family: str) -> tuple[int, int]:
+    """The servoed nodes of a family are drawn from ``first .. n - 1 - last``: ``(first, last)``."""
     if family.endswith("ends"):
-        return [0, n - 1], None, [], np.arange(2, n - 2)
+        return 2, 2
     if family.endswith("pose"):
-        return None, [[n - 2, n - 1]], [0, 1], np.arange(4, n - 3)
-    return None, [[0, 1], [n - 2, n - 1]], [], np.arange(4, n - 4)  # hard: two pose grippers
+        return 4, 3
+    return 4, 4  # hard
+
+
+def _grasp(family: str, n: int):
+    first, last = _pool_ends(family)
+    if family.endswith("ends"):
+        return [0, n - 1], None, [], np.arange(first, n - last)
+    if family.endswith("pose"):
+        return None, [[n - 2, n - 1]], [0, 1], np.arange(first, n - last)
+    return None, [[0, 1], [n - 2, n - 1]], [], np.arange(first, n - last)  # two pose grippers
 
 
 def _fits(family: str, rig, rest, state) -> bool:
@@ -359,9 +578,14 @@ def generate_tasks(
         raise ValueError(f"unknown plant {plant!r}: use one of {', '.join(PLANTS)}")
     if split not in ("tuning", "test"):
         raise ValueError(f"split must be 'tuning' or 'test', got {split!r}")
-    bad = [f for f in families if f not in FAMILIES]
+    try:
+        families = tuple(families)
+    except TypeError as exc:
+        raise ValueError(f"families must be a tuple of family names, got {families!r}") from exc
+    bad = [f for f in families if not isinstance(f, str) or f not in FAMILIES]
     if bad or not families:
         raise ValueError(f"unknown families {bad}: use some of {', '.join(FAMILIES)}")
+    check_rod_size(settings.n, families)
     rng = np.random.default_rng([seed, PLANTS.index(plant)])
     n = settings.n
     tasks: list[Task] = []
@@ -396,6 +620,9 @@ def generate_tasks(
         curvature = 0.0 if rng.random() < 0.5 else float(rng.uniform(-2.0, 2.0))
         gripped, grippers, anchored, pool = _grasp(family, n)
         k = int(rng.integers(3, 5)) if family == "hard" else int(rng.integers(1, 4))
+        if k > len(pool):
+            reject("more servoed nodes than the rod has candidates for")
+            continue
         servoed = sorted(int(i) for i in rng.choice(pool, size=k, replace=False))
         if min(np.diff(servoed), default=99) < 3:
             reject("servoed nodes closer than 3 apart")
@@ -454,25 +681,83 @@ def suites(
     )
 
 
-def save_tasks(tasks: Iterable[Task], path: str) -> None:
-    """Write a task suite as JSON."""
-    with open(path, "w") as fh:
-        json.dump([asdict(t) for t in tasks], fh, indent=1)
-
-
-def load_tasks(path: str) -> list[Task]:
-    """Read a task suite written by :func:`save_tasks`, checking every task's keys and types.
+def save_tasks(tasks: Iterable[Task], path: str, settings: Settings = SETTINGS) -> None:
+    """Write a task suite as JSON, after checking every task as :func:`load_tasks` does.
 
     Raises
     ------
     ValueError
-        If the file is not a list of tasks, naming the task and key at fault.
+        If a task is not a :class:`Task` or fails the checks of :func:`load_tasks`;
+        nothing is written then.
     """
-    with open(path) as fh:
-        data = json.load(fh)
+    if not isinstance(settings, Settings):
+        raise ValueError(
+            f"settings must be an asapbook.benchmark.Settings, got {type(settings).__name__}"
+        )
+    rows = []
+    for i, t in enumerate(tasks):
+        if not isinstance(t, Task):
+            raise ValueError(
+                f"{path}, task {i}: must be an asapbook.benchmark.Task, got {type(t).__name__}"
+            )
+        row = json.loads(json.dumps(asdict(t)))
+        _task_from_dict(row, f"{path}, task {i}", settings.n)
+        rows.append(row)
+    _unique_tasks(rows, path)
+    with open(path, "w") as fh:
+        json.dump(rows, fh, indent=1)
+
+
+def _unique_tasks(rows: list, path: object) -> None:
+    seen: dict = {}
+    for i, r in enumerate(rows):
+        key = (r["plant"], r["split"], r["id"])
+        if key in seen:
+            raise ValueError(
+                f"{path}, task {i}: {key[0]} {key[1]} task {key[2]} is already task {seen[key]} of "
+                "the file: a task's id is unique in its split"
+            )
+        seen[key] = i
+
+
+def load_tasks(path: str, settings: Settings = SETTINGS) -> list[Task]:
+    """Read a task suite written by :func:`save_tasks`, checking the file whole.
+
+    The file must be bounded (:func:`read_json`: size, depth, valid JSON, no
+    repeated key) and hold a list of tasks; each task must have exactly the keys
+    of :class:`Task`, with the right types (integers, not floats or bools, for
+    ids and nodes), finite numbers, nodes of the rods of ``settings`` (``n``),
+    each node in one role, exactly one kind of gripper (the family's), adjacent
+    pose-gripper pairs, waypoints of the grasp's shape, one target per servoed
+    node, and a grasp that pins the rod; a task's id is unique in its split.
+
+    Parameters
+    ----------
+    path : str
+        The file.
+    settings : Settings, optional
+        The benchmark's rods (their number of nodes bounds the node numbers).
+
+    Returns
+    -------
+    list of Task
+
+    Raises
+    ------
+    ValueError
+        If the file or a task fails a check; the message names the file, the task
+        and the key at fault.
+    """
+    if not isinstance(settings, Settings):
+        raise ValueError(
+            f"settings must be an asapbook.benchmark.Settings, got {type(settings).__name__}"
+        )
+    data = _read_json(path, "a task suite")
     if not isinstance(data, list):
         raise ValueError(f"{path} is not a task suite: a JSON list of tasks was expected")
-    return [_task_from_dict(d, f"{path}, task {i}") for i, d in enumerate(data)]
+    tasks = [_task_from_dict(d, f"{path}, task {i}", settings.n) for i, d in enumerate(data)]
+    _unique_tasks(data, path)
+    return tasks
 
 
 def same_task(a: Task, b: Task, atol: float = 1e-9) -> bool:

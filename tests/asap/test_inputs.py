@@ -11,6 +11,8 @@ import pytest
 import scipy.sparse as sp
 
 import asap
+from asap import _checks
+from asap.plants import mujoco_rod
 
 N = 8
 C = asap.straight_rod(N, 1.0)
@@ -708,3 +710,175 @@ def test_a_wrong_type_names_the_argument(make, word):
     with pytest.raises(ValueError, match=word) as info:
         make()
     assert len(str(info.value).split()) >= 4, str(info.value)
+
+
+# ---- round two: one check per kind, settings after construction, bounded work ---------------
+
+
+def test_a_fixed_setting_is_refused_as_an_attribute_and_a_value_error():
+    rod = asap.ElasticRod(asap.imperfect_rest(C), [0, N - 1])
+    with pytest.raises(_checks.FixedSetting, match="ElasticRod.EA is fixed at construction"):
+        rod.EA = 1.0
+    assert issubclass(_checks.FixedSetting, AttributeError)
+    assert issubclass(_checks.FixedSetting, ValueError)
+    assert rod.EA == asap.plants.EA  # unchanged
+
+
+@pytest.mark.parametrize(
+    "make, word",
+    [
+        (lambda: _checks.as_names("asap", "controllers", ("asap", "dr")), "the string 'asap'"),
+        (lambda: _checks.as_names(["asap", "asap"], "controllers", ("asap",)), "more than once"),
+        (lambda: _checks.as_names([], "controllers", ("asap",)), "is empty"),
+        (lambda: _checks.as_names(5, "controllers", ("asap",)), "list of names"),
+        (lambda: _checks.as_choice(["a"], "kind", ("a", "b")), "unknown kind"),
+        (lambda: _checks.as_optional_count(2.0, "steps"), "whole number"),
+        (lambda: _checks.as_count(7, "count", maximum=5), "<= 5"),
+        (lambda: _checks.as_real_array(sp.eye(2), "A"), "sparse matrix"),
+        (lambda: _checks.as_real_array(np.array(["2020-01-01"], dtype="M8[D]"), "t"), "array of"),
+        (lambda: _checks.as_flag(np.array(1), "closed"), "True or False"),
+    ],
+)
+def test_the_one_checks_refuse_with_a_sentence(make, word):
+    with pytest.raises(ValueError, match=word):
+        make()
+
+
+def test_the_one_checks_accept_numpy_integers_and_flags():
+    assert (
+        _checks.as_count(np.int32(3), "n") == 3 and type(_checks.as_count(np.int64(3), "n")) is int
+    )
+    assert _checks.as_count(np.array(4), "n") == 4
+    assert _checks.as_flag(np.bool_(True), "closed") is True
+    assert _checks.as_flag(np.array(False), "closed") is False
+    assert _checks.as_optional_count(None, "steps") is None
+    assert _checks.as_names(("dr", "asap"), "controllers", ("asap", "dr")) == ("dr", "asap")
+
+
+def test_a_checked_setting_applies_from_the_next_solve():
+    plant = asap.ARAPRod(ARC, [0, N - 1])
+    goal = ARC[[0, N - 1]] + [[0.0, 0.0], [0.02, 0.1]]
+    plant.equilibrium(goal)
+    tight = plant.iterations
+    plant.reset()
+    plant.tol = 1e-3
+    assert plant.tol == 1e-3
+    plant.equilibrium(goal)
+    assert plant.iterations < tight
+    with pytest.raises(ValueError, match="ARAPRod.tol must be a positive"):
+        plant.tol = 0.0
+    assert plant.tol == 1e-3  # a refused value changes nothing
+
+
+def test_mujoco_converged_means_the_force_balance_holds():
+    rest = asap.imperfect_rest(asap.straight_rod(20, 1.0))
+    good = asap.plants.MujocoRod(rest, [0, 19])
+    good.equilibrium([[0, 0], [0.9, 0.1]])
+    assert good.converged and good.residual < 1e-4
+    loose = asap.plants.MujocoRod(rest, [0, 19], regularization=1e4, strict=False)
+    loose.equilibrium([[0, 0], [0.9, 0.1]])
+    assert loose.steps == 1 and not loose.converged and loose.residual > 1e-2
+    # a looser force balance, stated, accepts the same settle
+    lenient = asap.plants.MujocoRod(rest, [0, 19], regularization=1e4, force_tol=1.0, strict=False)
+    lenient.equilibrium([[0, 0], [0.9, 0.1]])
+    assert lenient.converged
+    with pytest.raises(ValueError, match="force_tol must be a positive"):
+        lenient.force_tol = -1.0
+
+
+def test_mujoco_says_when_it_stands_on_a_saddle():
+    rod = asap.plants.MujocoRod(
+        asap.straight_rod(20, 1.0), [0, 19], strict=False, saddle_check=True
+    )
+    q = rod.equilibrium([[0, 0], [0.9, 0]])
+    assert rod.converged and rod.saddle is True and np.ptp(q[:, 1]) == 0.0  # straight, pushed
+    assert rod.is_saddle()
+    rod.equilibrium([[0, 0], [1.0, 0.05]])  # pulled, no longer pushed end to end
+    assert rod.saddle is False
+    unchecked = asap.plants.MujocoRod(asap.straight_rod(20, 1.0), [0, 19], strict=False)
+    unchecked.equilibrium([[0, 0], [0.9, 0]])
+    assert unchecked.saddle is None and unchecked.is_saddle()  # on request
+
+
+def test_mujoco_refuses_a_collapsed_rod_and_holds_every_node():
+    rest = asap.imperfect_rest(asap.straight_rod(20, 1.0))
+    rod = asap.plants.MujocoRod(rest, [0, 19], strict=False)
+    rod.equilibrium([[0, 0], [0, 0]])
+    assert not rod.converged
+    held = asap.plants.MujocoRod(rest, list(range(20)))
+    q = held.equilibrium(rest + 0.01)
+    assert np.array_equal(q, rest + 0.01) and held.converged and held.steps == 0
+
+
+def test_the_sparse_stiffness_is_the_dense_one(monkeypatch):
+    rest = asap.imperfect_rest(asap.arc_rod(30, 1.0, 1.0))
+    rig = asap.Rig.clamped(30)
+    p = rig.positions(rig.state(rest) + [-0.1, 0.1, 0.5], rest)
+    dense = asap.plants.MujocoRod(rest, rig, EA=4e5)
+    dense.equilibrium(p)
+    Hd, _ = dense._stiffness()
+    Jd, saddle = dense.equilibrium_jacobian(), dense.is_saddle()
+    monkeypatch.setattr(mujoco_rod, "DENSE_JOINTS", 10)
+    sparse = asap.plants.MujocoRod(rest, rig, EA=4e5)
+    sparse.equilibrium(p)
+    Hs, _ = sparse._stiffness()
+    assert sp.issparse(Hs) and not sp.issparse(Hd)
+    assert np.abs(Hs.toarray() - Hd).max() <= 1e-9 * np.abs(Hd).max()
+    Js = sparse.equilibrium_jacobian()
+    assert np.abs(Js - Jd).max() <= 1e-8 * np.abs(Jd).max()
+    assert saddle is sparse.is_saddle() is False
+
+
+def test_the_banded_positive_definite_test_agrees_with_the_eigenvalues():
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        n, bw = int(rng.integers(1, 30)), int(rng.integers(0, 5))
+        A = np.zeros((n, n))
+        for i in range(n):
+            for j in range(i, min(n, i + bw + 1)):
+                A[i, j] = A[j, i] = rng.normal()
+        A += rng.uniform(-1.0, 5.0) * np.eye(n)
+        ab = np.zeros((bw + 1, n))
+        for j in range(n):
+            for i in range(max(0, j - bw), j + 1):
+                ab[bw + i - j, j] = A[i, j]
+        assert mujoco_rod._banded_positive_definite(ab) == (np.linalg.eigvalsh(A).min() > 0)
+
+
+def test_a_newton_plant_says_when_it_ends_on_a_saddle():
+    rest = asap.imperfect_rest(asap.straight_rod(20, 1.0))
+    plant = asap.ARAPRod(rest, [0, 19], tol=1e3, strict=False)  # every iterate "converges"
+    plant.equilibrium([[0, 0], [0.9, 0.1]])
+    assert plant.converged and plant.saddle
+    strict = asap.ARAPRod(rest, [0, 19])
+    strict.equilibrium([[0, 0], [0.9, 0.1]])
+    assert strict.converged and not strict.saddle
+
+
+def test_the_asap_map_through_its_factor_is_the_dense_map(monkeypatch):
+    from asap.plants import asap_rod
+
+    rest = asap.arc_rod(30, 1.0, 1.2)
+    cons = [0, 1, 14, 29]
+    p = rest[cons] + np.array([[0, 0], [0, 0.01], [0.02, 0.03], [-0.05, 0.04]])
+    dense = asap.ASAPRod(rest, cons)
+    monkeypatch.setattr(asap_rod, "MAX_DENSE_MAP_BYTES", 0)
+    factor = asap.ASAPRod(rest, cons)
+    assert isinstance(dense._map, np.ndarray) and not isinstance(factor._map, np.ndarray)
+    assert np.abs(factor.equilibrium(p) - dense.equilibrium(p)).max() < 1e-12
+    assert np.abs(factor.equilibrium_jacobian() - dense.equilibrium_jacobian()).max() < 1e-12
+
+
+def test_choose_grasp_counts_before_it_scores_and_reports_progress():
+    rest = asap.straight_rod(20, 1.0)
+    with pytest.raises(ValueError, match=r"would score up to \d+ grasps .*max_candidates = 10"):
+        asap.choose_grasp(rest, [10], [[0.5, 0.05]], count=2, stride=1, max_candidates=10)
+    seen = []
+    rig = asap.choose_grasp(
+        rest, [10], [[0.5, 0.05]], candidates=[asap.Rig.both_ends(20)], settings=None,
+        progress=lambda stage, done, total: seen.append((stage, done, total)),
+    )  # fmt: skip
+    assert rig == asap.Rig.both_ends(20)
+    assert seen == [("coarse", 1, 1), ("refine", 1, 1)]
+    with pytest.raises(ValueError, match="progress must be a function"):
+        asap.choose_grasp(rest, [10], [[0.5, 0.05]], progress="yes")

@@ -91,7 +91,8 @@ def test_the_shape_setter_is_the_next_warm_start(clamped):
 
 @needs_mujoco
 def test_a_plain_list_of_constrained_nodes_in_any_order():
-    rest = asap.straight_rod(N, L)
+    # a micrometre off straight: a perfectly straight rod pushed end to end stays on its saddle
+    rest = asap.imperfect_rest(asap.straight_rod(N, L))
     rod = asap.plants.MujocoRod(rest, [N - 1, 0])
     q = rod.equilibrium([[0.75, 0.1], [0.0, 0.0]])
     np.testing.assert_array_equal(q[[N - 1, 0]], [[0.75, 0.1], [0.0, 0.0]])
@@ -478,7 +479,9 @@ def test_grouped_differences_equal_one_joint_at_a_time(grasp):
         "two poses": (asap.arc_rod(30, L, 2.0), asap.Rig((), ((0, 1), (28, 29)), ())),
         "interior": (asap.straight_rod(25, 0.5), asap.Rig((5, 20), (), ())),
     }[grasp]
-    rod = asap.plants.MujocoRod(rest, rig, EA=4e5)
+    # not strict: a straight rod whose ends the wiggle brings together stands on its saddle,
+    # and the differences at that shape are what is compared
+    rod = asap.plants.MujocoRod(rest, rig, EA=4e5, strict=False)
     start = rig.state(rest)
     wiggle = 0.03 * np.sin(np.arange(start.size) + 1.0).reshape(start.shape)
     rod.equilibrium(rig.positions(start + wiggle, rest))

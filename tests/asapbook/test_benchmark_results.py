@@ -594,10 +594,11 @@ def test_check_reproducibility_reproduces_a_small_benchmark(tmp_path, small_benc
 def test_check_reproducibility_fails_on_a_changed_run(tmp_path, small_benchmark, capsys):
     script = load_script()
 
-    def slower(stored):  # every asap run under noise "took" one step more
+    def slower(stored):  # every asap run under noise "took" one step more (or less, at the budget)
+        budget = stored["settings"]["loop"]["steps"]
         for r in stored["results"]:
             if (r["controller"], r["condition"]) == ("asap", "noise"):
-                r["steps"] += 1
+                r["steps"] += 1 if r["steps"] < budget else -1
 
     folder = write_benchmark(tmp_path / "bench", small_benchmark, slower)
     # six (plant, controller, condition) groups: --runs 6 re-makes one run of each
