@@ -1,6 +1,6 @@
 """Re-run the stored MuJoCo runs of the benchmark under MuJoCo's force-balance rule.
 
-    python scripts/recheck_mujoco_convergence.py             # every stored MuJoCo run
+    python scripts/recheck_mujoco_convergence.py --workers 2 # every stored MuJoCo run
     python scripts/recheck_mujoco_convergence.py --runs 5    # a quick look: 5 runs
     python scripts/recheck_mujoco_convergence.py --runs 50 --seed 3
 
@@ -33,15 +33,15 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from collections import Counter
-from dataclasses import asdict
 
 # one BLAS thread, as the benchmark's runs had (unless set otherwise), before NumPy is imported
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
 from asapbook import benchmark as B  # noqa: E402
+from asapbook.benchmark import run as run_module  # noqa: E402
+from asapbook.runner import Runner  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PLANT = "mujoco"
@@ -54,12 +54,6 @@ def _fail(msg: str) -> int:
 
 def _say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-def _clock(seconds: float) -> str:
-    m, s = divmod(int(round(seconds)), 60)
-    h, m = divmod(m, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
 def chapter_families(plants, conditions, controllers) -> list[tuple]:
@@ -124,6 +118,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--seed", type=int, default=0, help="seed of the choice (default 0)")
     ap.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="worker processes (default 1: in this process); the benchmark's runner",
+    )
+    ap.add_argument(
         "--data",
         default=os.path.join(ROOT, "data", "benchmark"),
         help="folder of results.json and tasks_mujoco.json (default data/benchmark)",
@@ -164,15 +164,19 @@ def main(argv: list[str] | None = None) -> int:
     fresh_runs = list(stored)
     changed: Counter = Counter()
     outcome, any_change, listed = 0, 0, []
-    t0 = time.perf_counter()
-    for k, i in enumerate(mine, 1):
+    jobs = []
+    for i in mine:
         old = stored[i]
         key = (old["split"], old["task"])
         if key not in tasks:
             return _fail(f"the task of run {i} ({PLANT} {key[0]} task {key[1]}) is not saved")
-        new = asdict(
-            B.run_one(tasks[key], old["controller"], old["condition"], settings, old["params"])
+        jobs.append(
+            (tasks[key], old["controller"], old["condition"], old["params"], settings, None)
         )
+    with Runner(args.workers) as runner:
+        made = runner.map(run_module._run, jobs, label="MuJoCo runs", cost=run_module._cost)
+    for i, new in zip(mine, made):
+        old = stored[i]
         # a field differs if putting the new value alone in the stored run makes them differ
         fields = [f for f in B.DETERMINISTIC_FIELDS if not B.same_result(old, {**old, f: new[f]})]
         changed.update(fields)
@@ -182,13 +186,6 @@ def main(argv: list[str] | None = None) -> int:
         if fields and len(listed) < 20:
             listed.append((i, old, new, fields))
         fresh_runs[i] = {**old, **{g: new[g] for g in B.DETERMINISTIC_FIELDS}}
-        if k % 25 == 0 or k == len(mine):
-            elapsed = time.perf_counter() - t0
-            left = elapsed / k * (len(mine) - k)
-            _say(
-                f"  {k}/{len(mine)} runs, {any_change} changed ({_clock(elapsed)} elapsed, "
-                f"~{_clock(left)} left)"
-            )
     print(f"{len(mine)} stored {PLANT} runs re-made under the force-balance rule")
     print(f"  runs that change in any reproduced field: {any_change}")
     for f in B.DETERMINISTIC_FIELDS:
