@@ -93,7 +93,7 @@ class Record:
 
     @property
     def outcome(self) -> str:
-        """What became of the run, one of :data:`OUTCOMES`: it arrived (``||e|| <= tol``), the
+        """What became of the run, one of :attr:`OUTCOMES`: it arrived (``||e|| <= tol``), the
         stall detector found it stuck, it diverged, the strain limit stopped the robot, or
         the step budget ran out."""
         if self.converged:
