@@ -326,8 +326,13 @@ def _presents(tree: ast.Module, helpers: set[str]) -> bool:
 
 
 def _free(tree: ast.Module) -> set[str]:
-    """Names a cell uses that it does not bind itself: what it takes from earlier cells."""
-    return _loaded(tree) - _bound(tree)
+    """Names a cell uses that it does not bind itself anywhere (at its top level, in a
+    function, a comprehension or as a parameter): what it takes from earlier cells."""
+    local = {
+        n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)
+    }
+    local |= {a.arg for a in ast.walk(tree) if isinstance(a, ast.arg)}
+    return _loaded(tree) - _bound(tree) - local
 
 
 def _draws_only(tree: ast.Module, helpers: set[str]) -> bool:
