@@ -97,7 +97,7 @@ class ModelRod:
     ----------
     kind : {"elastic", "arap", "asap", "mujoco"}
         The plant kind of :func:`asap.plants.make_plant`.
-    params : mapping, optional
+    params : dict, optional
         Its parameters (e.g. ``{"EA": 4e5, "EI": 1.0}`` for the elastic rod); by default
         the library's nominal ones, but for the elastic rod's stretching stiffness:
         ``EA = NOMINAL_STRETCH EI / L^2`` (L the rest length), a nearly inextensible rod.
@@ -292,7 +292,7 @@ def predict(
         parameters, or a :class:`ModelRod` with parameters (default: the elastic rod).
     settings : LoopSettings, optional
         The robot's loop: period, speed limits, strain limit, tolerance and step budget
-        (default :data:`PREDICT_LOOP`). Its stall detector and divergence handling are
+        (default :data:`asap.prediction.PREDICT_LOOP`). Its stall detector and divergence handling are
         the prediction's own.
 
     Returns

@@ -28,7 +28,7 @@ class ASAPRod(_Plant):
     ``q_u = -A_uu^-1 A_ug q_g`` (the equilibrium behind eq. (9)); the map is
     linear, so it is computed once with :func:`asap.servo_jacobian` taking every
     unconstrained node as "servoed". Under this plant law (11) is exact. The map
-    is kept as a dense matrix while it takes at most :data:`MAX_DENSE_MAP_BYTES`
+    is kept as a dense matrix while it takes at most ``MAX_DENSE_MAP_BYTES``
     (``2 n_free x 2 n_c`` numbers), and beyond as the banded factor of eq. (9)
     (one O(n) solve per equilibrium), so that memory stays linear in the number of
     nodes however many are held. It is exact: ``converged`` is always True and

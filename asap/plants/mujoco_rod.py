@@ -76,7 +76,7 @@ current shape over the joints and the constrained positions (no settle is
 run, so it does not inherit the settles' ``tol``). A joint's force depends
 only on the joints of nearby nodes, so joints far enough apart are moved
 together in one difference (about 30 groups of the 111 joints of a 40-node
-rod), found once per plant: up to :data:`DENSE_JOINTS` joints from one full
+rod), found once per plant: up to ``DENSE_JOINTS`` joints from one full
 difference at a generic shape and solved densely, beyond from strided
 differences and solved as a sparse matrix, in time and memory linear in the
 number of nodes.
@@ -216,8 +216,8 @@ class MujocoRod(_Plant):
     (``residual`` [N]) being at most ``force_tol`` (by default
     ``FORCE_MARGIN tol (EI / L**3 + T / L)``, ``L`` the rest length and ``T`` the
     largest edge tension, 0 if no edge is stretched; never below the round-off
-    of MuJoCo's forces, see :data:`ROUNDOFF`), *and* no edge has collapsed (shorter than
-    :data:`COLLAPSED` of its rest length). A settle can stop on a small step
+    of MuJoCo's forces, see ``ROUNDOFF``), *and* no edge has collapsed (shorter than
+    ``COLLAPSED`` of its rest length). A settle can stop on a small step
     far from its equilibrium (a large ``regularization`` makes every step
     small); the force balance tells.
 
@@ -272,7 +272,7 @@ class MujocoRod(_Plant):
     force_tol : float or None, optional
         The largest net force [N] a converged settle may leave on a free node.
         ``None``: ``FORCE_MARGIN tol (EI / L**3 + T / L)`` at the settled shape
-        (see :data:`FORCE_MARGIN`), which follows ``tol``: a settle to a looser
+        (see ``FORCE_MARGIN``), which follows ``tol``: a settle to a looser
         ``tol`` is held to a looser balance.
     saddle_check : bool or None, optional
         Whether converged settles are tested for a saddle (see above); ``None``
@@ -516,7 +516,7 @@ class MujocoRod(_Plant):
         Parameters
         ----------
         constrained_positions : array_like
-            ``(len(constrained), 2)`` positions, in the order of :attr:`constrained`.
+            ``(len(constrained), 2)`` positions, in the order of ``constrained``.
 
         Returns
         -------
@@ -619,7 +619,7 @@ class MujocoRod(_Plant):
         """Why a settle that stopped on a small step is not an equilibrium, or None.
 
         Sets :attr:`residual`. ``"collapsed"``: an edge shorter than
-        :data:`COLLAPSED` of its rest length; ``"forces"``: the force balance
+        ``COLLAPSED`` of its rest length; ``"forces"``: the force balance
         does not hold.
         """
         e = q[1:] - q[:-1]
@@ -731,7 +731,7 @@ class MujocoRod(_Plant):
         (Curtis, Powell and Reid's compression of a sparse Jacobian). The
         pattern is found once per plant, on first use, at a generic shape (the
         rest with every joint moved by a seeded random amount), and taken
-        symmetric. Up to :data:`DENSE_JOINTS` joints it is that of one full
+        symmetric. Up to ``DENSE_JOINTS`` joints it is that of one full
         central difference, joint by joint (every row a joint changes, even by
         round-off); beyond, of strided differences at a shape a hundredth of a
         segment from the rest: the joints of one kind (x, y, twist) every 24
@@ -844,7 +844,7 @@ class MujocoRod(_Plant):
 
         ``groups`` pairs the joints moved together with the rows each one sets
         (see :meth:`_fd_groups`); other entries are zero. Dense up to
-        :data:`DENSE_JOINTS` joints (and for the joint-by-joint pattern itself),
+        ``DENSE_JOINTS`` joints (and for the joint-by-joint pattern itself),
         sparse beyond.
         """
         nv = self._model.nv
@@ -879,7 +879,7 @@ class MujocoRod(_Plant):
         freedom, so ``qpos`` and the forces share their indices), the joints of
         one of :meth:`_fd_groups` moved together: each column is the one a
         difference of that joint alone gives, at a fifth of the evaluations.
-        ``H`` is dense up to :data:`DENSE_JOINTS` joints, sparse beyond.
+        ``H`` is dense up to ``DENSE_JOINTS`` joints, sparse beyond.
         """
         d = self._data
         qpos, mocap = d.qpos.copy(), d.mocap_pos.copy()
@@ -912,7 +912,7 @@ class MujocoRod(_Plant):
         together (about 35 groups, whatever the rod's length) and ``B`` four per
         constrained node, each evaluation a quarter of a MuJoCo step: about as
         much as 30 steps for a rod of 40 nodes held at two. The first call also
-        finds the groups: up to :data:`DENSE_JOINTS` joints (about 200 nodes)
+        finds the groups: up to ``DENSE_JOINTS`` joints (about 200 nodes)
         one difference per joint and a dense solve (time quadratic and cubic in
         the number of joints, memory quadratic), beyond it strided differences
         and a sparse solve, linear in the number of nodes in time and memory

@@ -505,7 +505,7 @@ def load_results(path: str) -> dict:
 
     The file must be bounded (size, depth, valid JSON, no key given twice: see
     :func:`asapbook.benchmark.tasks.load_tasks`), and its content consistent: the
-    keys of :data:`RESULT_KEYS` (and the optional :data:`OPTIONAL_KEYS`, no
+    keys of :data:`RESULT_KEYS` (and the optional ``OPTIONAL_KEYS``, no
     other), valid settings, a success tolerance equal to theirs, increasing
     budgets, plants and controllers the benchmark knows, sensing conditions and a
     tuning set-up of the right form, sweeps and chosen parameters of those plants

@@ -366,7 +366,7 @@ def run_suite(
         Before anything runs: if ``tasks_per_plant`` or ``tuning_tasks`` is not an
         integer of at least 1, ``plants`` or ``controllers`` is not a list of known
         names (a bare string is refused), ``settings`` is not a :class:`Settings`
-        or makes the rod too short for a family (:func:`check_rod_size`), ``log``
+        or makes the rod too short for a family (``asapbook.benchmark.tasks.check_rod_size``), ``log``
         is not callable, or ``workers`` or ``scheduler`` is bad, or both are given.
     RuntimeError
         If a run fails (``asapbook.runner.JobError``, a RuntimeError).

@@ -723,7 +723,7 @@ def _unique_tasks(rows: list, path: object) -> None:
 def load_tasks(path: str, settings: Settings = SETTINGS) -> list[Task]:
     """Read a task suite written by :func:`save_tasks`, checking the file whole.
 
-    The file must be bounded (:func:`read_json`: size, depth, valid JSON, no
+    The file must be bounded (``read_json``: size, depth, valid JSON, no
     repeated key) and hold a list of tasks; each task must have exactly the keys
     of :class:`Task`, with the right types (integers, not floats or bools, for
     ids and nodes), finite numbers, nodes of the rods of ``settings`` (``n``),

@@ -592,7 +592,7 @@ class FollowedARAP:
         The servoed nodes.
     max_iter : int, optional
         Newton iterations per settle (the model keeps its best iterate when a
-        settle does not converge; :attr:`unconverged` counts them).
+        settle does not converge; ``unconverged`` counts them).
     """
 
     senses_whole_rod = False
