@@ -301,7 +301,7 @@ class MujocoRod(_Plant):
     Examples
     --------
     >>> import asap
-    >>> rest = asap.imperfect_rest(asap.straight_rod(40, 0.8))  # a micrometre off straight
+    >>> rest = asap.imperfect_rest(asap.straight_rod(40, 0.8))  # 1e-6 m off straight
     >>> rod = asap.plants.MujocoRod(rest, asap.Rig.both_ends(40))
     >>> q = rod.equilibrium([[0.0, 0.0], [0.7, 0.1]])
     >>> rod.converged, rod.saddle

@@ -228,7 +228,7 @@ def gripper_angle(quaternions: ArrayLike) -> NDArray[np.float64]:
 
     Examples
     --------
-    >>> float(gripper_angle([0.0, 0.0, 0.0, 1.0]).round(4))  # no turn: +y is the tangent
+    >>> float(gripper_angle([0.0, 0.0, 0.0, 1.0]).round(4))  # +y is the tangent
     1.5708
     """
     q = np.asarray(quaternions, dtype=float)
