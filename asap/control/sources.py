@@ -47,7 +47,7 @@ from .._checks import (
 from ..geometry import S, _arc_length
 from ..jacobian import gripper_poses_jacobian, servo_jacobian
 from ..model import ASAPModel
-from ..plants import ARAPRod, fd_equilibrium_jacobian
+from ..plants import ARAPRod, PlantError, fd_equilibrium_jacobian
 from ..rig import Rig
 
 __all__ = [
@@ -319,7 +319,10 @@ class OnlineARAP(_Source):
     online ARAP/FEM models; computed with the banded machinery of
     :class:`asap.ARAPRod` (its :meth:`~asap.ARAPRod.equilibrium_jacobian` at the sensed shape).
     Before the first observation it is the ARAP Jacobian at the rest shape.
-    Needs every node sensed.
+    Needs every node sensed. Where the ARAP model has no linear response at the
+    sensed shape (its Hessian singular there, see
+    :meth:`asap.ARAPRod.equilibrium_jacobian`), the previous Jacobian is kept;
+    ``kept`` counts those observations.
     """
 
     senses_whole_rod = True
@@ -330,11 +333,18 @@ class OnlineARAP(_Source):
         self._rows = dofs(self.servoed)
         self._cols = np.arange(2 * len(rig.held))
         self._Jg = self._model.equilibrium_jacobian()[self._rows][:, self._cols]
+        self.kept = 0
 
     def observe(self, shape: ArrayLike, gripper_state: ArrayLike | None = None) -> None:
-        """Linearise the ARAP rod at the sensed shape."""
+        """Linearise the ARAP rod at the sensed shape (keep the last Jacobian where the
+        Hessian is singular there)."""
         self._model.shape = as_points(shape, "shape", n=len(self.rest))
-        self._Jg = self._model.equilibrium_jacobian()[self._rows][:, self._cols]
+        try:
+            Jg = self._model.equilibrium_jacobian()
+        except PlantError:
+            self.kept += 1
+            return
+        self._Jg = Jg[self._rows][:, self._cols]
 
     def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
         return self._compose(self._Jg, gripper_state)

@@ -760,7 +760,9 @@ class _NewtonPlant(_Plant):
         Raises
         ------
         PlantError
-            If the energy is not finite at the current shape.
+            If the energy is not finite at the current shape, or if the Hessian
+            of the free coordinates is singular there (the linear response is
+            then not defined).
         """
         E, _, _, aux = self._energy_grad(self._state())
         if not np.isfinite(E):
@@ -770,4 +772,11 @@ class _NewtonPlant(_Plant):
         Hfc = self._asm.coupling(blocks)
         if not self._fdof.size:
             return self._response(self._fdof, np.empty((0, 2 * len(self.constrained))))
-        return self._response(self._fdof, -self._asm.solve_any(Hff, Hfc))
+        try:
+            response = self._asm.solve_any(Hff, Hfc)
+        except la.LinAlgError:
+            raise PlantError(
+                "the Hessian of the free coordinates is singular at the current shape: "
+                "the equilibrium Jacobian is not defined there"
+            ) from None
+        return self._response(self._fdof, -response)

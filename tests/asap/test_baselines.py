@@ -179,6 +179,27 @@ def test_online_arap_jacobian_is_the_schur_complement_of_the_arap_hessian(family
     assert not np.allclose(ctrl.source._Jg, controller("asap", rest, setup).J_sg, atol=1e-3)
 
 
+def test_a_singular_hessian_is_refused_by_the_plant_and_skipped_by_online_arap(monkeypatch):
+    rest, setup, _, plant = reachable("elastic", "ends")
+    shape = plant.shape.copy()
+    ctrl = controller("arap", rest, setup)
+    ctrl.observe(shape, None)
+    J = ctrl.jacobian().copy()
+    model = ctrl.source._model
+    # a Hessian of zeros: singular, so neither the Cholesky nor the pivoted LU solve succeeds
+    real = model._asm.assemble
+    monkeypatch.setattr(model._asm, "assemble", lambda blocks: 0.0 * real(blocks))
+    with pytest.raises(asap.PlantError, match="singular"):
+        model.equilibrium_jacobian()
+    ctrl.observe(rest, None)  # the Jacobian at rest would differ from the one at `shape`
+    assert ctrl.source.kept == 1
+    assert np.array_equal(ctrl.jacobian(), J)
+    monkeypatch.setattr(model._asm, "assemble", real)
+    ctrl.observe(rest, None)
+    assert ctrl.source.kept == 1
+    assert not np.allclose(ctrl.jacobian(), J, atol=1e-6)
+
+
 def plant_fd_jacobian(plant, rest, setup, state, eps=1e-6) -> np.ndarray:
     """d(servoed positions)/d(gripper state) by central differences of the plant's equilibrium."""
     saved = plant.shape.copy()
