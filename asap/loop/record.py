@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,7 +40,8 @@ class Record:
     targets : numpy.ndarray
         The target the controller servoed to.
     converged : bool
-        Whether ``||e|| <= settings.tol`` was reached.
+        Whether the run arrived: ``||e|| <= settings.tol`` held on ``settings.settle``
+        consecutive steps (with ``settle`` 1, was reached).
     rig : Rig
         The grasp.
     servoed : tuple of int
@@ -64,6 +66,18 @@ class Record:
         The stall detector ended the run (``LoopSettings.stall``).
     diverged : str or None
         Why the run diverged, if it ended so (``LoopSettings.on_divergence = "stop"``).
+    arrived_at : int or None
+        The step at which the run arrived (the benchmark's arrival rule,
+        ``LoopSettings.settle``): the first of the ``settle`` consecutive steps within
+        ``tol`` that ended the run, so ``steps - settle + 1`` (``steps`` itself with
+        ``settle`` 1); None if it did not arrive. Step ``k`` is sample ``k`` of
+        ``errors`` (time ``t[k]``).
+    hover_share : float or None
+        Of the steps from the first one within ``tol`` (inclusive) to the end of the run,
+        the share whose ``||e||`` is within ``tol``; None if none ever was.
+    settled : tuple of (float, int or None)
+        ``(tolerance, step)`` for each tolerance of ``LoopSettings.sweep``, in its order
+        (read it as the mapping :attr:`settled_at`).
     """
 
     t: NDArray[np.float64]
@@ -87,15 +101,18 @@ class Record:
     blocked: bool = False
     stalled: bool = False
     diverged: str | None = None
+    arrived_at: int | None = None
+    hover_share: float | None = None
+    settled: tuple[tuple[float, int | None], ...] = ()
 
     #: What can become of a run (:attr:`outcome`).
     OUTCOMES = ("arrived", "stalled", "diverged", "stopped by the strain limit", "out of budget")
 
     @property
     def outcome(self) -> str:
-        """What became of the run, one of :attr:`OUTCOMES`: it arrived (``||e|| <= tol``), the
-        stall detector found it stuck, it diverged, the strain limit stopped the robot, or
-        the step budget ran out."""
+        """What became of the run, one of :attr:`OUTCOMES`: it arrived (``||e|| <= tol``, on
+        ``settings.settle`` consecutive steps), the stall detector found it stuck, it
+        diverged, the strain limit stopped the robot, or the step budget ran out."""
         if self.converged:
             return "arrived"
         if self.blocked:
@@ -111,8 +128,15 @@ class Record:
         """The outcome in one line, with the numbers behind it."""
         e, tol, k = self.residual, self.tol, self.steps
         mm = f"{1e3 * e:.3g} mm from the targets"
+        window = self.settings.settle
+        arrived = f"arrived after {k} steps, {mm} (tolerance {1e3 * tol:.3g} mm)"
+        if window > 1:
+            arrived = (
+                f"arrived at step {self.arrived_at} and stayed within the tolerance "
+                f"({1e3 * tol:.3g} mm) for {window} steps, to step {k}, {mm}"
+            )
         return {
-            "arrived": f"arrived after {k} steps, {mm} (tolerance {1e3 * tol:.3g} mm)",
+            "arrived": arrived,
             "stalled": f"stalled after {k} steps at {mm}: the error no longer falls and the "
             "grippers no longer move",
             "diverged": f"diverged after {k} steps: {self.diverged}",
@@ -138,7 +162,18 @@ class Record:
 
     @property
     def steps(self) -> int:
+        """The control steps taken (``len(velocities)``). A run that arrived with
+        ``settings.settle`` > 1 ends at the step that completed the window, so this is the
+        time to success in steps and :attr:`arrived_at` the window's first step."""
         return len(self.velocities)
+
+    @property
+    def settled_at(self) -> Mapping[float, int | None]:
+        """For each tolerance of ``settings.sweep`` [m], the first step at which ``||e||`` had
+        been within it on ``settings.settle`` consecutive steps (the window's last step), or
+        None: never within the run, which stops by ``tol`` alone, so a tolerance below
+        ``tol`` may be unanswered because the run arrived first. A read-only mapping."""
+        return MappingProxyType(dict(self.settled))
 
     def point_errors(self) -> NDArray[np.float64]:
         """Eq. (17): ``error_l`` of each servoed point over time, ``(K+1, n_points)``.
@@ -164,7 +199,9 @@ class StagedRecord(Record):
     ``stage_targets``, ``stage_servoed``, ``stage_weights`` what each stage
     servoed. The inherited ``targets``, ``servoed`` and ``settings`` are the last
     stage's, as are ``residual`` and ``tol``; ``converged`` is true when every
-    stage converged.
+    stage converged. ``hover_share`` and ``settled`` are the last stage's too, and
+    ``arrived_at`` is the last stage's arrival when every stage arrived (None
+    otherwise); their steps count from the record's first step, as ``steps`` does.
     """
 
     stage: NDArray[np.int_] = field(default_factory=lambda: np.zeros(0, dtype=int))
@@ -251,6 +288,8 @@ def concat_records(records: Sequence[Record]) -> StagedRecord:
         offset = t[-1][-1]
     nv = first.velocities.shape[1:]
     last = records[-1]
+    before = sum(r.steps for r in records[:-1])  # the control steps of the earlier stages
+    converged = all(r.converged for r in records)
     return StagedRecord(
         t=np.concatenate(t),
         shapes=np.concatenate([r.shapes for r in records]),
@@ -261,7 +300,7 @@ def concat_records(records: Sequence[Record]) -> StagedRecord:
         s_max=np.concatenate([r.s_max for r in records]),
         length=np.concatenate([r.length for r in records]),
         targets=last.targets,
-        converged=all(r.converged for r in records),
+        converged=converged,
         rig=first.rig,
         servoed=last.servoed,
         settings=last.settings,
@@ -275,6 +314,11 @@ def concat_records(records: Sequence[Record]) -> StagedRecord:
         blocked=any(r.blocked for r in records),
         stalled=any(r.stalled for r in records),
         diverged=next((r.diverged for r in records if r.diverged is not None), None),
+        arrived_at=(
+            before + last.arrived_at if converged and last.arrived_at is not None else None
+        ),
+        hover_share=last.hover_share,
+        settled=tuple((tol, None if k is None else before + k) for tol, k in last.settled),
         stage=np.concatenate([np.full(len(r.t), k, dtype=int) for k, r in enumerate(records)]),
         stage_targets=[r.targets for r in records],
         stage_servoed=[tuple(r.servoed) for r in records],

@@ -106,6 +106,10 @@ def simulate(
 ) -> Record:
     """Run ``controller`` against ``plant`` until ``||e|| <= tol`` or the step budget.
 
+    With ``settle`` > 1 (:class:`LoopSettings`), the run arrives once ``||e|| <= tol`` has
+    held on that many consecutive steps (the benchmark's arrival rule); the tolerances of
+    ``sweep`` are watched by the same rule, and the record gives when each settled.
+
     Each step: sense the servoed nodes of the plant's current shape (through
     :class:`Sensor`), let the controller observe the sensed shape if its
     Jacobian source uses one, compute the gripper velocities (law (11) or
@@ -193,17 +197,22 @@ def simulate(
         return placed if perm is None else placed[perm]
 
     rec = _Recorder(q, state, plant)
+    arrival = _Arrival(settings)
     converged = blocked = stalled = False
     diverged = None
     for _ in range(steps + 1):
         e = controller.error(q[servoed], tgt)
         rec.errors.append(e)
-        if np.linalg.norm(e) <= tol:
+        if arrival.arrived(np.linalg.norm(e), len(rec.vels)):
             converged = True
             break
         if len(rec.vels) == steps:
             break
-        if settings.stall is not None and rec.stalled(settings.stall, settings.stall_drop, tol):
+        if (
+            settings.stall is not None
+            and not arrival.within
+            and rec.stalled(settings.stall, settings.stall_drop, tol)
+        ):
             stalled = True
             break
         seen = sensor.shape(rec.shapes)
@@ -246,6 +255,9 @@ def simulate(
         blocked=blocked,
         stalled=stalled,
         diverged=diverged,
+        arrived_at=arrival.arrived_at,
+        hover_share=arrival.hover_share,
+        settled=arrival.settled(),
     )
 
 
@@ -316,6 +328,48 @@ class _Guard:
                 e,
                 dt,
             )
+
+
+class _Arrival:
+    """The benchmark's arrival rule (:attr:`LoopSettings.settle`), step by step: how many
+    consecutive steps the true ``||e||`` has been within ``tol`` and within each tolerance
+    of the sweep, and how many steps since the first one within ``tol`` were within it."""
+
+    def __init__(self, settings: LoopSettings) -> None:
+        self.tol, self.window, self.sweep = settings.tol, settings.settle, settings.sweep
+        #: whether the last step was within tol, and how many in a row were
+        self.within, self.run = False, 0
+        self.runs = [0] * len(self.sweep)
+        self.first: list[int | None] = [None] * len(self.sweep)
+        self.arrived_at: int | None = None
+        #: steps since the first one within tol (inclusive), and those of them within tol
+        self.since = self.hovered = 0
+
+    def arrived(self, norm: float, step: int) -> bool:
+        """Step ``step`` (the error after ``step`` control steps) had ``||e|| = norm``:
+        whether the run has now arrived (``settle`` consecutive steps within ``tol``)."""
+        self.within = bool(norm <= self.tol)
+        self.run = self.run + 1 if self.within else 0
+        if self.within or self.since:
+            self.since += 1
+            self.hovered += self.within
+        for i, tol in enumerate(self.sweep):
+            self.runs[i] = self.runs[i] + 1 if norm <= tol else 0
+            if self.first[i] is None and self.runs[i] >= self.window:
+                self.first[i] = step
+        if self.within and self.run >= self.window:
+            self.arrived_at = step - self.window + 1
+            return True
+        return False
+
+    @property
+    def hover_share(self) -> float | None:
+        """The share of the steps since the first one within ``tol`` that were within it."""
+        return self.hovered / self.since if self.since else None
+
+    def settled(self) -> tuple[tuple[float, int | None], ...]:
+        """``(tolerance, step)`` for each tolerance of the sweep (step None: not settled)."""
+        return tuple(zip(self.sweep, self.first, strict=True))
 
 
 class _Recorder:

@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
+
+import numpy as np
 
 from .._checks import as_count, as_optional_positive, as_positive
 
 __all__ = ["LoopSettings"]
 
 #: fields added after results were first stored, with their defaults (see ``to_dict``)
-_LATER = {"stall": None, "stall_drop": 0.01, "on_divergence": "raise"}
+_LATER = {
+    "stall": None,
+    "stall_drop": 0.01,
+    "on_divergence": "raise",
+    "settle": 1,
+    "sweep": (),
+}
 
 
 def _seed(seed: object) -> int | tuple[int, ...]:
@@ -19,6 +28,22 @@ def _seed(seed: object) -> int | tuple[int, ...]:
     if isinstance(seed, (list, tuple)):
         return tuple(as_count(s, "every entry of seed") for s in seed)
     return as_count(seed, "seed")
+
+
+def _sweep(sweep: object) -> tuple[float, ...]:
+    """The extra tolerances of ``sweep`` as a tuple of distinct positive finite floats."""
+    if isinstance(sweep, np.ndarray) and sweep.ndim == 1:
+        sweep = sweep.tolist()
+    if isinstance(sweep, (str, bytes)) or not isinstance(sweep, Sequence):
+        raise ValueError(
+            f"sweep must be a sequence of tolerances [m], got {sweep!r} "
+            "(write (0.002,) for one tolerance)"
+        )
+    tols = tuple(as_positive(v, "every entry of sweep (a tolerance [m])") for v in sweep)
+    repeated = sorted({v for v in tols if tols.count(v) > 1})
+    if repeated:
+        raise ValueError(f"sweep lists the tolerance {repeated[0]!r} more than once")
+    return tols
 
 
 @dataclass(frozen=True)
@@ -33,7 +58,7 @@ class LoopSettings:
         Step budget.
     tol : float
         The run stops, successfully, once the true ``||e||`` is at most this [m]
-        (0: never stop early).
+        (on ``settle`` consecutive steps; 0: never stop early).
     max_speed : float or None
         Largest linear speed of a gripper [m/s]: the whole command is scaled down
         by one factor (its direction kept) so no gripper exceeds it.
@@ -63,18 +88,40 @@ class LoopSettings:
         What a run that diverges does (a non-finite command, or grippers sent far
         away): raise :class:`asap.LoopDiverged` (the default), or end, its record
         saying so (``Record.outcome == "diverged"``).
+    settle : int
+        The benchmark's arrival rule (not an equation of the paper): a run arrives, and
+        stops successfully, once the true ``||e||`` has been at most ``tol`` on
+        ``settle`` consecutive control steps (samples of ``Record.errors``: sample
+        ``k`` is the error after ``k`` steps), so that a momentary crossing of a
+        tolerance near the sensing noise's floor is no success. The run then ends at
+        the step that completes the window (``Record.steps``; the time to success is
+        ``Record.t[-1]``), and the window's first step is ``Record.arrived_at``. While
+        the error is within ``tol`` the stall detector waits. 1 (the default): the
+        run stops at the first step within ``tol``.
+    sweep : tuple of float
+        More tolerances [m], each positive, watched in the same run by the same rule:
+        ``Record.settled_at`` gives, for each, the step at which ``||e||`` had first
+        been within it on ``settle`` consecutive steps (the window's last step), or
+        None. Without the stall detector that is the step a run with that ``tol``
+        would have stopped at: the robot moves the same up to there. The run still
+        stops by ``tol`` alone: a window settled within ``tol`` is settled within
+        every larger tolerance, so each of those has its answer when the run
+        arrives, but a tolerance below ``tol`` may be left unanswered (None) only
+        because the run stopped first. Empty by default.
 
     Raises
     ------
     ValueError
-        If a value is out of range or of the wrong type (a float ``steps`` or
-        ``delay`` is refused, not truncated).
+        If a value is out of range or of the wrong type (a float ``steps``, ``delay``
+        or ``settle`` is refused, not truncated; so is a bare number as ``sweep``).
 
     Examples
     --------
     >>> from asap import LoopSettings
     >>> LoopSettings(dt=0.1, steps=300, noise=1e-3).replace(delay=3).delay
     3
+    >>> LoopSettings(noise=1e-3, tol=2e-3, settle=10, sweep=[3e-3, 5e-3]).sweep
+    (0.003, 0.005)
     """
 
     dt: float = 0.05
@@ -89,6 +136,8 @@ class LoopSettings:
     stall: int | None = None
     stall_drop: float = 0.01
     on_divergence: str = "raise"
+    settle: int = 1
+    sweep: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         checked = {
@@ -104,6 +153,8 @@ class LoopSettings:
             "stall": None if self.stall is None else as_count(self.stall, "stall", minimum=2),
             "stall_drop": as_positive(self.stall_drop, "stall_drop"),
             "on_divergence": self.on_divergence,
+            "settle": as_count(self.settle, "settle (a number of consecutive steps)", minimum=1),
+            "sweep": _sweep(self.sweep),
         }
         if not checked["stall_drop"] < 1.0:
             raise ValueError(f"stall_drop is a fraction in (0, 1), got {self.stall_drop!r}")
@@ -123,16 +174,19 @@ class LoopSettings:
         return LoopSettings(**{**asdict(self), **changes})
 
     def to_dict(self) -> dict:
-        """The fields as a JSON-friendly dict (the seed as a list if it is a sequence).
+        """The fields as a JSON-friendly dict (the seed and the sweep as lists).
 
-        The stall detector's and the divergence fields are left out while they have their
-        defaults, so that settings stored before they existed read back equal."""
+        The stall detector's, the divergence and the arrival rule's fields (``settle``,
+        ``sweep``) are left out while they have their defaults, so that settings stored
+        before they existed read back equal."""
         d = asdict(self)
         if isinstance(d["seed"], tuple):
             d["seed"] = list(d["seed"])
         for name in _LATER:
             if d[name] == _LATER[name]:
                 del d[name]
+        if "sweep" in d:
+            d["sweep"] = list(d["sweep"])
         return d
 
     @classmethod
