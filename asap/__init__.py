@@ -7,7 +7,8 @@ linear objects" (Aghajanzadeh et al., IROS 2022): the constant ASAP matrix A
 (11) and (13) (:class:`ShapeController`), with simulated rods to run them on
 (:class:`ARAPRod`, :class:`ElasticRod`) and the closed loop (:func:`simulate`);
 beyond the paper, whether the offline law will arrive, predicted before the robot
-moves and without the rod (:func:`predict`), where the constant Jacobian converges
+moves and without the rod (:func:`predict`), and the controller to deploy on that
+prediction (:func:`choose_controller`), where the constant Jacobian converges
 (:func:`convergence_rates`, :func:`path_report`) and where to grip (:func:`choose_grasp`).
 
 A ten-line use::
@@ -33,6 +34,7 @@ from .control import (
     OnlineARAP,
     Oracle,
     RestARAP,
+    SafeguardedBroyden,
     ShapeController,
     make_controller,
 )
@@ -76,7 +78,7 @@ from .model import (
     triad_scales,
 )
 from .plants import ARAPRod, ASAPRod, ElasticRod, Plant, PlantError, fd_equilibrium_jacobian
-from .prediction import ModelRod, Prediction, predict
+from .prediction import ModelRod, Prediction, choose_controller, predict
 from .rig import Rig
 from .validity import convergence_rates, path_report
 
@@ -106,6 +108,7 @@ __all__ = [
     "Record",
     "RestARAP",
     "Rig",
+    "SafeguardedBroyden",
     "ShapeController",
     "StagedRecord",
     "arap_energy",
@@ -117,6 +120,7 @@ __all__ = [
     "asap_gradient",
     "asap_matrix",
     "check_pinned",
+    "choose_controller",
     "choose_grasp",
     "concat_records",
     "convergence_rates",

@@ -30,6 +30,10 @@ the step budget), and judges the run:
 positive for a predicted arrival, larger the fewer steps it needs; negative
 for a predicted failure, more so the farther from the targets it ends.
 
+:func:`choose_controller` turns the prediction into the controller a user would
+deploy: the offline law where it is predicted to arrive, and the offline law with a
+guarded Broyden correction (:class:`asap.AdaptiveASAP`) wherever it is not.
+
 The model is not the rod: a real rod has other stiffness, other
 discretisation, and a rest shape that is never exactly the nominal one. A
 straight nominal rod pushed along its chord would buckle to a side chosen by
@@ -47,7 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._checks import as_nodes, as_points, as_rest
-from .control import ShapeController
+from .control import ShapeController, make_controller
 from .geometry import rod_length
 from .loop import LoopSettings, simulate
 from .plants import EI, PlantError, make_plant
@@ -60,6 +64,7 @@ __all__ = [
     "REASONS",
     "ModelRod",
     "Prediction",
+    "choose_controller",
     "predict",
     "toward_targets",
 ]
@@ -81,6 +86,9 @@ STALL_WINDOW = 50
 SEED_AMPLITUDE = 1e-6
 #: States along the model's path where the rates are evaluated (the last one included).
 RATE_POINTS = 8
+#: The options of the law that :func:`choose_controller` refuses: the prediction runs the law
+#: without them (the robot's speed limits are the prediction's ``settings``).
+_UNPREDICTED_LAW_OPTIONS = ("weights", "damping", "max_speed", "max_rate")
 #: The default model rod's stretching over bending stiffness, ``EA L^2 / EI``: nearly
 #: inextensible, as cables, wires and tubes are (1e5 to 1e7).
 NOMINAL_STRETCH = 1e6
@@ -413,3 +421,101 @@ def _judge(ctrl: ShapeController, plant, rec, targets) -> Prediction:
         stretch=np.asarray(stretch, dtype=float),
         errors=np.asarray(err, dtype=float),
     )
+
+
+def choose_controller(
+    rest: ArrayLike,
+    rig: Rig,
+    servoed: Sequence[int],
+    targets: ArrayLike,
+    *,
+    feature: str = "position",
+    gain: float | ArrayLike = 1.0,
+    model: str | ModelRod = "elastic",
+    settings: LoopSettings | None = None,
+    **options: object,
+) -> tuple[ShapeController, Prediction]:
+    """The controller to deploy on a task: the offline law where it is predicted to arrive.
+
+    Runs :func:`predict` on the task (the offline law on a model rod, never the rod
+    itself) and returns, with the prediction:
+
+    * where the prediction says the offline law arrives (``prediction.arrives`` is
+      True), the paper's controller: the law (11) ``v_g = -k_g J_sg^+ e_s`` for
+      position grippers, or (13) ``v_p = -k_p J_sp^+ e_s`` with ``J_sp = J_sg J_gp``
+      (eq. (12)) for pose grippers, with the constant servo Jacobian J_sg of eq. (9)
+      computed once from the rest shape (:class:`asap.OfflineASAP`, the ``"asap"``
+      controller of :func:`asap.make_controller`);
+    * wherever it does not (a predicted failure, or undecided), the same law on the
+      ASAP Jacobian plus a Broyden-updated correction learned from the observed
+      motions, behind its safeguards against noise (:class:`asap.AdaptiveASAP`, the
+      ``"asap-adaptive"`` controller).
+
+    The decision is the prediction's: the returned controller's source is an
+    :class:`asap.OfflineASAP` exactly when ``prediction.arrives is True``. Every
+    argument is checked before the prediction runs.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 2)`` nominal rest shape (a ring's with a ring rig).
+    rig : Rig
+        The grasp: position grippers (law (11)) or pose grippers (law (13)).
+    servoed : sequence of int
+        The servoed nodes.
+    targets : array_like
+        Their targets, ``(n_s, 2)`` [m] (``[x, y, beta]`` for a pose feature).
+    feature : {"position", "pose"}, optional
+        As :class:`asap.ShapeController`; the prediction and the controller use it alike.
+    gain : float or array_like, optional
+        The law's gain K, for the prediction and the controller alike.
+    model : str or ModelRod, optional
+        The model rod the prediction runs on (as :func:`predict`).
+    settings : LoopSettings, optional
+        The robot's loop the prediction runs (as :func:`predict`; default
+        :data:`asap.prediction.PREDICT_LOOP`).
+    **options
+        Adaptive ASAP's options (``alpha``, ``min_step``, ``trust``, ``reset``,
+        ``window``: :class:`asap.AdaptiveASAP`), used where it is chosen and checked
+        either way.
+
+    Returns
+    -------
+    (ShapeController, Prediction)
+        The controller to deploy, and the prediction that chose it.
+
+    Raises
+    ------
+    ValueError
+        For bad input (as :func:`predict` and :func:`asap.make_controller`), an option
+        adaptive ASAP does not take, or one of the law's ``weights``, ``damping``,
+        ``max_speed`` and ``max_rate``, which the prediction does not run the law with
+        (the robot's speed limits belong in ``settings``).
+
+    Examples
+    --------
+    >>> import asap
+    >>> rest = asap.straight_rod(20, 1.0)
+    >>> rig = asap.Rig.both_ends(20)
+    >>> ctrl, p = asap.choose_controller(rest, rig, [10], [[0.5, 0.05]])
+    >>> p.arrives, type(ctrl.source).__name__
+    (True, 'OfflineASAP')
+    """
+    law = [k for k in _UNPREDICTED_LAW_OPTIONS if k in options]
+    if law:
+        raise ValueError(
+            f"choose_controller does not take the law's {', '.join(law)}: the prediction runs "
+            "the law without them (give the robot's speed limits in settings)"
+        )
+    adaptive = make_controller(
+        "asap-adaptive", rest, servoed, rig, gain=gain, feature=feature, **options
+    )
+    offline = ShapeController(
+        adaptive.rest, adaptive.servoed, rig, gain=gain, feature=feature,
+        source=adaptive.source.offline,
+    )  # fmt: skip
+    p = predict(
+        adaptive.rest, rig, adaptive.servoed, targets, feature=feature, gain=gain,
+        model=model, settings=settings,
+    )  # fmt: skip
+    return (offline if p.arrives is True else adaptive), p

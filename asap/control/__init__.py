@@ -11,6 +11,7 @@ from .sources import (
     OnlineARAP,
     Oracle,
     RestARAP,
+    SafeguardedBroyden,
 )
 
 __all__ = [
@@ -25,6 +26,7 @@ __all__ = [
     "OnlineARAP",
     "Oracle",
     "RestARAP",
+    "SafeguardedBroyden",
     "ShapeController",
     "damped_pinv",
     "limit_command",

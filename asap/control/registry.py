@@ -1,4 +1,4 @@
-"""Controllers by name: one law, seven Jacobian sources."""
+"""Controllers by name: one law, eight Jacobian sources."""
 
 from __future__ import annotations
 
@@ -18,12 +18,13 @@ from .sources import (
     OnlineARAP,
     Oracle,
     RestARAP,
+    SafeguardedBroyden,
 )
 
 __all__ = ["CONTROLLERS", "LAW_OPTIONS", "SOURCES", "make_controller"]
 
-#: The Jacobian source of each name :func:`make_controller` knows, in the order the book
-#: reports them.
+#: The Jacobian source of each name :func:`make_controller` knows: the seven of the book's
+#: benchmark, in the order it reports them, then the others.
 SOURCES = {
     "asap": OfflineASAP,
     "arap-rest": RestARAP,
@@ -32,8 +33,10 @@ SOURCES = {
     "broyden": Broyden,
     "arap": OnlineARAP,
     "oracle": Oracle,
+    "broyden-safe": SafeguardedBroyden,
 }
-#: The names :func:`make_controller` knows, in the order the book reports them.
+#: The names :func:`make_controller` knows, in the order of
+#: :data:`asap.control.registry.SOURCES`.
 CONTROLLERS = tuple(SOURCES)
 #: The options of the law itself (:class:`asap.ShapeController`), whatever the source.
 LAW_OPTIONS = ("gain", "feature", "weights", "damping", "max_speed", "max_rate")
@@ -57,14 +60,18 @@ def make_controller(
 
     Parameters
     ----------
-    name : {"asap", "arap-rest", "asap-adaptive", "dr", "broyden", "arap", "oracle"}
-        The offline ASAP Jacobian of eq. (9) (:class:`asap.OfflineASAP`); the ARAP
-        Jacobian at rest (:class:`asap.RestARAP`); ASAP with a guarded Broyden
+    name : str
+        One of :data:`asap.CONTROLLERS`: ``"asap"``, the offline ASAP Jacobian of eq. (9)
+        (:class:`asap.OfflineASAP`); ``"arap-rest"``, the ARAP Jacobian at rest
+        (:class:`asap.RestARAP`); ``"asap-adaptive"``, ASAP with a guarded Broyden
         correction (:class:`asap.AdaptiveASAP`: ``alpha``, ``min_step``, ``trust``,
-        ``reset``); diminishing rigidity (:class:`asap.DiminishingRigidity`: ``k``);
-        Broyden from diminishing rigidity (:class:`asap.Broyden`: ``k``, ``alpha``);
-        online ARAP (:class:`asap.OnlineARAP`); or the plant's own Jacobian
-        (:class:`asap.Oracle`: ``plant``, required, and ``eps``).
+        ``reset``, ``window``); ``"dr"``, diminishing rigidity
+        (:class:`asap.DiminishingRigidity`: ``k``); ``"broyden"``, Broyden from
+        diminishing rigidity (:class:`asap.Broyden`: ``k``, ``alpha``); ``"arap"``,
+        online ARAP (:class:`asap.OnlineARAP`); ``"oracle"``, the plant's own Jacobian
+        (:class:`asap.Oracle`: ``plant``, required, and ``eps``); or ``"broyden-safe"``,
+        Broyden from diminishing rigidity behind adaptive ASAP's guards
+        (:class:`asap.SafeguardedBroyden`: ``k`` and adaptive ASAP's options).
     rest : array_like
         ``(n, 2)`` rest shape.
     servoed : sequence of int

@@ -19,6 +19,9 @@
 * :class:`AdaptiveASAP`: the offline ASAP Jacobian corrected by Broyden updates,
   with the safeguards against noise the adaptive literature uses (a minimum
   motion before an update, a bound on the correction, a reset on divergence).
+* :class:`SafeguardedBroyden`: the same guarded correction on the diminishing-rigidity
+  Jacobian of the first observation (where :class:`Broyden` starts): adaptive ASAP with
+  another starting Jacobian, nothing else changed.
 
 Every source gives the Jacobian with respect to the actuated coordinates:
 the gripped-node coordinates (law (11)) or the gripper poses (law (13)).
@@ -58,6 +61,7 @@ __all__ = [
     "OnlineARAP",
     "Oracle",
     "RestARAP",
+    "SafeguardedBroyden",
 ]
 
 
@@ -458,51 +462,19 @@ class RestARAP(_Source):
         return self._compose(self.J_rest, gripper_state)
 
 
-class AdaptiveASAP(_Source):
-    """The offline ASAP Jacobian with a Broyden-updated correction, guarded against noise.
+class _SafeguardedCorrection(_Source):
+    """A base Jacobian plus a Broyden-updated correction, guarded against noise.
 
-    ``J = J_ASAP(beta) + C``: the paper's Jacobian (eq. (9), composed with eq. (12)
-    at the current gripper poses) plus a correction C, zero at first, updated from
-    observed motions with Broyden's rule ``C <- C + alpha (dx - J dq) dq^T / (dq^T dq)``
-    (Navarro-Alarcon et al.), where ``dq`` and ``dx`` are the changes of the actuated
-    coordinates and of the servoed positions since the last update. Three
-    safeguards:
-
-    * **minimum motion**: an update waits until the grippers moved by at least
-      ``min_step`` [m] (rotations count with the rod's length as lever arm) since
-      the last one, so that noise on the measured ``dx`` stays small against the
-      motion (the secant's baseline grows instead of the noise being divided by a
-      tiny step);
-    * **trust bound**: the correction is scaled down to at most ``trust`` times
-      the size (Frobenius norm) of the ASAP Jacobian;
-    * **reset on divergence**: when the error norm grew by more than
-      ``reset`` (relative) over the last ``window`` observations, C returns to zero:
-      the offline model again.
-
-    Needs only the servoed points and the grippers' state.
-
-    Parameters
-    ----------
-    rest, rig, servoed
-        As :class:`OfflineASAP`.
-    alpha : float, optional
-        Broyden rate, in (0, 1].
-    min_step : float, optional
-        Minimum gripper motion [m] between two updates.
-    trust : float, optional
-        Largest correction, relative to the ASAP Jacobian.
-    reset : float, optional
-        Relative growth of ``||e||`` over ``window`` steps that resets the correction.
-    window : int, optional
-        Steps over which the growth is measured.
-
-    Notes
-    -----
-    ``alpha``, ``min_step``, ``trust``, ``reset_growth`` and ``window`` are read as the
-    source runs: each is checked when set and applies from the next observation.
+    ``J = J0 + C``: a base Jacobian J0 (the subclass's :meth:`_base`) plus a
+    correction C, zero at first, updated from observed motions with Broyden's rule
+    ``C <- C + alpha (dx - J dq) dq^T / (dq^T dq)``, where ``dq`` and ``dx`` are the
+    changes of the actuated coordinates and of the servoed positions since the last
+    update, behind three safeguards: a minimum motion before an update, a bound on
+    the size of the correction relative to J0, and a reset of C to zero when the
+    error grows. :class:`AdaptiveASAP` and :class:`SafeguardedBroyden` differ only in
+    J0; the update, the safeguards and their parameters are these.
     """
 
-    offline = Fixed("the correction is added to its Jacobian")
     alpha = Checked(_rate(1.0))
     min_step = Checked(lambda v, name: as_positive(v, name, allow_zero=True))
     trust = Checked(as_positive)
@@ -514,14 +486,13 @@ class AdaptiveASAP(_Source):
         rest: ArrayLike,
         rig: Rig,
         servoed: Sequence[int],
-        alpha: float = 0.5,
-        min_step: float = 5e-3,
-        trust: float = 1.0,
-        reset: float = 0.5,
-        window: int = 10,
+        alpha: float,
+        min_step: float,
+        trust: float,
+        reset: float,
+        window: int,
     ) -> None:
         super().__init__(rest, rig, servoed)
-        self.offline = OfflineASAP(self.rest, rig, self.servoed)
         self.alpha = _rate(1.0)(alpha, "the Broyden rate alpha")
         self.min_step = as_positive(min_step, "min_step", allow_zero=True)
         self.trust = as_positive(trust, "trust")
@@ -538,8 +509,12 @@ class AdaptiveASAP(_Source):
         self.resets = 0
         self.updates = 0
 
-    def _base(self, gripper_state) -> NDArray[np.float64]:
-        return self.offline.jacobian(None, gripper_state)
+    def _base(self, q_s, gripper_state) -> NDArray[np.float64]:
+        """The base Jacobian J0 the correction is added to."""
+        raise NotImplementedError
+
+    def _start(self, x: NDArray[np.float64], state: NDArray[np.float64]) -> None:
+        """At the first observation (servoed positions ``x``, gripper state): nothing to fix."""
 
     def observe(self, shape: ArrayLike, gripper_state: ArrayLike) -> None:
         """Update the correction from the motion since the last update (when it is large enough)."""
@@ -547,14 +522,15 @@ class AdaptiveASAP(_Source):
         state = self._state(gripper_state)
         g = state.ravel()
         if self._C is None:
-            self._C = np.zeros_like(self._base(state if self.rig.law == 13 else None))
+            self._start(x, state)
+            self._C = np.zeros_like(self._base(None, state if self.rig.law == 13 else None))
             self._anchor = (x, g)
             return
         dq = g - self._anchor[1]
         if float(np.linalg.norm(dq * self._metric)) < self.min_step:
             return
         dx = x - self._anchor[0]
-        J = self._base(state if self.rig.law == 13 else None) + self._C
+        J = self._base(None, state if self.rig.law == 13 else None) + self._C
         nq = float(dq @ dq)
         if nq == 0.0:  # min_step = 0 and no motion: nothing to learn from
             return
@@ -578,5 +554,135 @@ class AdaptiveASAP(_Source):
                 self.resets += 1
 
     def jacobian(self, q_s, gripper_state) -> NDArray[np.float64]:
-        J = self._base(gripper_state)
+        """The base Jacobian plus the current correction."""
+        J = self._base(q_s, gripper_state)
         return J if self._C is None else J + self._C
+
+
+class AdaptiveASAP(_SafeguardedCorrection):
+    """The offline ASAP Jacobian with a Broyden-updated correction, guarded against noise.
+
+    ``J = J_ASAP(beta) + C``: the paper's Jacobian (eq. (9), composed with eq. (12)
+    at the current gripper poses) plus a correction C, zero at first, updated from
+    observed motions with Broyden's rule ``C <- C + alpha (dx - J dq) dq^T / (dq^T dq)``
+    (Navarro-Alarcon et al.), where ``dq`` and ``dx`` are the changes of the actuated
+    coordinates and of the servoed positions since the last update. Three
+    safeguards:
+
+    * **minimum motion**: an update waits until the grippers moved by at least
+      ``min_step`` [m] (rotations count with the rod's length as lever arm) since
+      the last one, so that noise on the measured ``dx`` stays small against the
+      motion (the secant's baseline grows instead of the noise being divided by a
+      tiny step);
+    * **trust bound**: the correction is scaled down to at most ``trust`` times
+      the size (Frobenius norm) of the ASAP Jacobian;
+    * **reset on divergence**: when the error norm grew by more than
+      ``reset`` (relative) over the last ``window`` observations, C returns to zero:
+      the offline model again.
+
+    Needs only the servoed points and the grippers' state. :class:`SafeguardedBroyden`
+    is the same correction on another base Jacobian.
+
+    Parameters
+    ----------
+    rest, rig, servoed
+        As :class:`OfflineASAP`.
+    alpha : float, optional
+        Broyden rate, in (0, 1].
+    min_step : float, optional
+        Minimum gripper motion [m] between two updates.
+    trust : float, optional
+        Largest correction, relative to the ASAP Jacobian.
+    reset : float, optional
+        Relative growth of ``||e||`` over ``window`` steps that resets the correction.
+    window : int, optional
+        Steps over which the growth is measured.
+
+    Notes
+    -----
+    ``alpha``, ``min_step``, ``trust``, ``reset_growth`` and ``window`` are read as the
+    source runs: each is checked when set and applies from the next observation.
+    """
+
+    offline = Fixed("the correction is added to its Jacobian")
+
+    def __init__(
+        self,
+        rest: ArrayLike,
+        rig: Rig,
+        servoed: Sequence[int],
+        alpha: float = 0.5,
+        min_step: float = 5e-3,
+        trust: float = 1.0,
+        reset: float = 0.5,
+        window: int = 10,
+    ) -> None:
+        super().__init__(rest, rig, servoed, alpha, min_step, trust, reset, window)
+        self.offline = OfflineASAP(self.rest, rig, self.servoed)
+
+    def _base(self, q_s, gripper_state) -> NDArray[np.float64]:
+        """J_sg of eq. (9), or ``J_sg J_gp(beta)`` of eq. (12) at the current gripper poses."""
+        return self.offline.jacobian(None, gripper_state)
+
+
+class SafeguardedBroyden(_SafeguardedCorrection):
+    """Broyden's Jacobian from diminishing rigidity, with adaptive ASAP's three safeguards.
+
+    ``J = J_DR + C``: the diminishing-rigidity Jacobian (:class:`DiminishingRigidity`)
+    taken at the first observation and kept (as :class:`Broyden` starts), plus a
+    correction C updated exactly as :class:`AdaptiveASAP`'s, with the same rule,
+    safeguards, parameters and defaults: an update waits for ``min_step`` of gripper
+    motion, C is bounded by ``trust`` times the size (Frobenius norm) of J_DR, and C
+    returns to zero when the error grows by more than ``reset`` over ``window``
+    steps. The starting Jacobian is the only difference from adaptive ASAP.
+
+    The base differs in one more way for pose grippers (law (13)): adaptive ASAP's
+    base ``J_sg J_gp(beta)`` follows the gripper angles (eq. (12)), while this base
+    is the diminishing-rigidity Jacobian at the first observation's shape and gripper
+    poses, frozen there. A reset returns J to that starting Jacobian. Before the first
+    observation the Jacobian is diminishing rigidity at the given state. Needs only
+    the servoed points and the grippers' state.
+
+    Parameters
+    ----------
+    rest, rig, servoed
+        As :class:`OfflineASAP`.
+    k : float, optional
+        Decay of the starting diminishing-rigidity Jacobian (1/m).
+    alpha, min_step, trust, reset, window : optional
+        As :class:`AdaptiveASAP` (the trust bound relative to the starting Jacobian).
+
+    Notes
+    -----
+    ``alpha``, ``min_step``, ``trust``, ``reset_growth`` and ``window`` are read as the
+    source runs: each is checked when set and applies from the next observation.
+    """
+
+    start = Fixed("the estimate starts from it")
+
+    def __init__(
+        self,
+        rest: ArrayLike,
+        rig: Rig,
+        servoed: Sequence[int],
+        k: float = 5.0,
+        alpha: float = 0.5,
+        min_step: float = 5e-3,
+        trust: float = 1.0,
+        reset: float = 0.5,
+        window: int = 10,
+    ) -> None:
+        super().__init__(rest, rig, servoed, alpha, min_step, trust, reset, window)
+        self.start = DiminishingRigidity(self.rest, rig, self.servoed, k)
+        self._J0: NDArray[np.float64] | None = None
+
+    def _start(self, x: NDArray[np.float64], state: NDArray[np.float64]) -> None:
+        """Freeze the diminishing-rigidity Jacobian at the first observation."""
+        poses = state if self.rig.law == 13 else None
+        self._J0 = frozen(np.array(self.start.jacobian(x.reshape(-1, 2), poses), dtype=float))
+
+    def _base(self, q_s, gripper_state) -> NDArray[np.float64]:
+        """The starting Jacobian (diminishing rigidity at ``q_s`` until the first observation)."""
+        if self._J0 is None:
+            return self.start.jacobian(q_s, gripper_state)
+        return self._J0

@@ -68,6 +68,9 @@ def test_no_controller_inherits_from_another():
         control.Broyden,
         control.OnlineARAP,
         control.Oracle,
+        control.RestARAP,
+        control.AdaptiveASAP,
+        control.SafeguardedBroyden,
     ]
     for cls in sources:
         assert not issubclass(cls, control.ShapeController)
@@ -85,6 +88,7 @@ def test_make_controller_composes_the_law_with_a_source():
         "broyden": control.Broyden,
         "arap": control.OnlineARAP,
         "oracle": control.Oracle,
+        "broyden-safe": control.SafeguardedBroyden,
     }
     for name, cls in kinds.items():
         options = {"plant": plant} if name == "oracle" else {}

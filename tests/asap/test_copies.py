@@ -159,7 +159,7 @@ def make(name: str, n: int, turning: float, gain: float) -> Subject:
     sources = {
         "OfflineASAP": "asap", "RestARAP": "arap-rest", "AdaptiveASAP": "asap-adaptive",
         "DiminishingRigidity": "dr", "Broyden": "broyden", "OnlineARAP": "arap",
-        "Oracle": "oracle",
+        "Oracle": "oracle", "SafeguardedBroyden": "broyden-safe",
     }  # fmt: skip
     if name in sources:
         c, _ = controller(n, turning, gain, sources[name])
@@ -168,9 +168,10 @@ def make(name: str, n: int, turning: float, gain: float) -> Subject:
         if name == "Broyden":
             src.alpha = 0.25
             applied = {"alpha": 0.25}
-        if name == "AdaptiveASAP":
+        if name in ("AdaptiveASAP", "SafeguardedBroyden"):
             src.window = 7
             applied = {"window": 7}
+            fixed += ("start",) if name == "SafeguardedBroyden" else ("offline",)
         if name == "Oracle":
             src.eps = 1e-5
             applied = {"eps": 1e-5}
@@ -246,6 +247,7 @@ CLASSES = (
     "Positions", "Pose", "ASAPRod", "ARAPRod", "ElasticRod", "MujocoRod", "LoopSettings",
     "Record", "StagedRecord", "Sensor", "ModelRod", "Prediction", "GraspScore", "PathReport",
     "SliceReport", "PlantError", "LoopDiverged", "Settings", "Task", "Result",
+    "SafeguardedBroyden",
 )  # fmt: skip
 #: Heavy to build or to run: fewer examples.
 HEAVY = {"Prediction", "PathReport", "SliceReport", "MujocoRod", "Oracle", "OnlineARAP"}
