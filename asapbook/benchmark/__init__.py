@@ -7,9 +7,7 @@
   and the tables the book's chapter draws from it.
 """
 
-from asap.control import CONTROLLERS
-
-from .protocol import CONDITIONS, DEFAULTS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
+from .protocol import CONDITIONS, CONTROLLERS, DEFAULTS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
 from .results import (
     DETERMINISTIC_FIELDS,
     RESULT_KEYS,
@@ -42,6 +40,7 @@ from .run import (
 )
 from .tasks import (
     BUDGETS,
+    EXTERNAL_FAMILIES,
     FAMILIES,
     IMPERFECTION,
     MAX_TASK_STRAIN,
@@ -69,6 +68,7 @@ __all__ = [
     "CONTROLLERS",
     "DEFAULTS",
     "DETERMINISTIC_FIELDS",
+    "EXTERNAL_FAMILIES",
     "FAMILIES",
     "GRIDS",
     "IMPERFECTION",

@@ -11,13 +11,14 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from asap.control import CONTROLLERS
+from asap.control import CONTROLLERS as KNOWN_CONTROLLERS
 from asapbook.report import Table
 from asapbook.stats import bootstrap_median, holm, mcnemar, wilson_interval
 
-from .protocol import CONDITIONS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
+from .protocol import CONDITIONS, CONTROLLERS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
 from .tasks import (
     BUDGETS,
+    EXTERNAL_FAMILIES,
     FAMILIES,
     PLANTS,
     STEP_BUDGET,
@@ -262,7 +263,8 @@ def _check_run(r: object, i: int, path: str, ctx: dict) -> tuple:
             raise ValueError(f"{path}: run {i} has a non-string {key!r}{label}")
     for key, valid in (
         ("plant", ctx["plants"]), ("controller", ctx["controllers"]),
-        ("condition", ctx["conditions"]), ("family", FAMILIES), ("split", ("tuning", "test")),
+        ("condition", ctx["conditions"]), ("family", FAMILIES + EXTERNAL_FAMILIES),
+        ("split", ("tuning", "test")),
     ):  # fmt: skip
         if r[key] not in valid:
             raise ValueError(
@@ -333,7 +335,7 @@ def _check_payload(payload: object, path: str) -> None:
         raise ValueError(
             f"{path}: 'budgets' must be increasing positive step counts, got {budgets}"
         )
-    for key, valid in (("plants", PLANTS), ("controllers", CONTROLLERS)):
+    for key, valid in (("plants", PLANTS), ("controllers", KNOWN_CONTROLLERS)):
         if not _names(payload[key], valid):
             raise ValueError(
                 f"{path}: {key!r} must name some of {', '.join(valid)}, each once, got "

@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 
 import numpy as np
 
 from asap._checks import as_choice, as_count, as_flag, as_names, as_optional_count
-from asap.control import CONTROLLERS, make_controller
+from asap.control import CONTROLLERS as KNOWN_CONTROLLERS
+from asap.control import make_controller
 from asap.loop import Record, simulate
-from asapbook.runner import Runner
+from asapbook.runner import BLAS_THREAD_VARIABLES, Runner
 
-from .protocol import CONDITIONS, DEFAULTS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
+from .protocol import CONDITIONS, CONTROLLERS, DEFAULTS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
 from .results import Result, results_payload
 from .tasks import (
     PLANTS,
@@ -45,6 +48,8 @@ RUN_COST = {
     "controller": {("mujoco", "oracle"): 5.0, "arap": 1.5},
     "family": {"hard": 2.0},
 }
+#: The controllers that start from diminishing rigidity: tuned after it, with its decay ``k``.
+_FROM_DR = ("broyden", "broyden-safe")
 
 
 def run_one(
@@ -144,7 +149,7 @@ def _check_run_args(task, controller, condition, settings, params) -> None:
     if not isinstance(task, Task):
         raise ValueError(f"task must be an asapbook.benchmark.Task, got {type(task).__name__}")
     as_choice(task.plant, "plant of the task", PLANTS)
-    as_choice(controller, "controller", CONTROLLERS)
+    as_choice(controller, "controller", KNOWN_CONTROLLERS)
     if not isinstance(condition, str) or condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}: use one of {', '.join(CONDITIONS)}")
     if not isinstance(settings, Settings):
@@ -262,8 +267,10 @@ def tune(
     One parameter at a time in the order of :data:`GRIDS` (the gain first), each
     value run on every tuning task under :data:`TUNING_CONDITIONS` with a budget of
     :data:`TUNING_STEPS`; the value with the best :func:`tuning_score` is kept, and
-    the next parameter is tuned with it. Broyden starts from diminishing rigidity
-    with the decay chosen for diminishing rigidity, so it is tuned after it.
+    the next parameter is tuned with it. Broyden (and the guarded Broyden) start from
+    diminishing rigidity with the decay chosen for diminishing rigidity, so they are
+    tuned after it. ``controllers`` defaults to the benchmark's :data:`CONTROLLERS`;
+    any name of :data:`asap.CONTROLLERS` may be given.
 
     Returns
     -------
@@ -280,7 +287,7 @@ def tune(
     """
     if not callable(getattr(runner, "map", None)):
         raise ValueError(f"runner must be an asapbook.runner.Runner, got {type(runner).__name__}")
-    controllers = as_names(controllers, "controllers", CONTROLLERS)
+    controllers = as_names(controllers, "controllers", KNOWN_CONTROLLERS)
     if not isinstance(tuning, dict) or not tuning:
         raise ValueError("tuning must map each plant to its tuning tasks")
     for p, ts in tuning.items():
@@ -296,15 +303,15 @@ def tune(
         p: {c: {name: DEFAULTS[name] for name in GRIDS[c]} for c in controllers} for p in tuning
     }
     sweeps: dict = {p: {c: {} for c in controllers} for p in tuning}
-    first = [c for c in controllers if c != "broyden"]
+    first = [c for c in controllers if c not in _FROM_DR]
     if first:
         _tune_rounds(runner, tuning, settings, chosen, sweeps, first, say)
-    if "broyden" in controllers:
+    then = [c for c in controllers if c in _FROM_DR]
+    if then:
         for p in tuning:
-            chosen[p]["broyden"]["k"] = (
-                chosen[p]["dr"]["k"] if "dr" in controllers else DEFAULTS["k"]
-            )
-        _tune_rounds(runner, tuning, settings, chosen, sweeps, ["broyden"], say)
+            for c in then:
+                chosen[p][c]["k"] = chosen[p]["dr"]["k"] if "dr" in controllers else DEFAULTS["k"]
+        _tune_rounds(runner, tuning, settings, chosen, sweeps, then, say)
     return chosen, sweeps
 
 
@@ -335,7 +342,8 @@ def run_suite(
     use this process's BLAS threads, and a threaded 111 x 111 solve (MuJoCo's
     oracle) rounds differently. To reproduce the stored results in this process,
     set ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` to 1
-    before NumPy is imported, as ``scripts/run_benchmark.py`` does.
+    before NumPy is imported, as ``scripts/run_benchmark.py`` does; run in this process
+    without them, ``run_suite`` warns (a RuntimeWarning).
 
     Parameters
     ----------
@@ -353,7 +361,8 @@ def run_suite(
     scheduler : str, optional
         Address of an existing Dask scheduler to run on.
     plants, controllers : sequence of str, optional
-        Subsets (for small runs).
+        Subsets (for small runs); the controllers default to the benchmark's
+        :data:`CONTROLLERS`, and any name of :data:`asap.CONTROLLERS` may be given.
 
     Returns
     -------
@@ -377,7 +386,7 @@ def run_suite(
         tuning_tasks, "tuning_tasks (the controllers' parameters are tuned on them)", minimum=1
     )
     plants = as_names(plants, "plants", PLANTS)
-    controllers = as_names(controllers, "controllers", CONTROLLERS)
+    controllers = as_names(controllers, "controllers", KNOWN_CONTROLLERS)
     if not isinstance(settings, Settings):
         raise ValueError(
             f"settings must be an asapbook.benchmark.Settings, got {type(settings).__name__}"
@@ -387,6 +396,16 @@ def run_suite(
         raise ValueError(f"log must be a function or None, got {type(log).__name__}")
     say = log or (lambda _msg: None)
     runner = Runner(workers, scheduler, progress=log is not None)  # checks the arguments first
+    unpinned = [v for v in BLAS_THREAD_VARIABLES if os.environ.get(v) != "1"]
+    if not runner.distributed and unpinned:
+        warnings.warn(
+            f"run_suite runs in this process, and {', '.join(unpinned)} "
+            f"{'is' if len(unpinned) == 1 else 'are'} not 1: its BLAS may use several threads, "
+            "whose round-off differs from the stored runs' (one thread each). Set them to 1 "
+            "before NumPy is imported, as scripts/run_benchmark.py does",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     t0 = time.perf_counter()
     with runner:
         # the suites are drawn in the workers (asapbook.benchmark.suites's seeds): the tuning suites

@@ -40,6 +40,7 @@ from .. import rods
 
 __all__ = [
     "BUDGETS",
+    "EXTERNAL_FAMILIES",
     "FAMILIES",
     "IMPERFECTION",
     "MAX_DEPTH",
@@ -68,6 +69,9 @@ __all__ = [
 PLANTS = ("arap", "elastic", "mujoco")
 #: The task families (see the module docstring).
 FAMILIES = ("line-ends", "line-pose", "walk-ends", "walk-pose", "hard")
+#: Families made from other labs' data, not drawn by :func:`generate_tasks`: Yu et al.'s
+#: planar desired shapes (:mod:`asapbook.benchmark.yu_tasks`).
+EXTERNAL_FAMILIES = ("yu2023",)
 #: Success: the error norm ||e_s|| (true, over all servoed points) below this [m] ...
 SUCCESS_TOL = 1e-3
 #: ... within this many control steps (every run is given the largest; a run stops at success).
@@ -337,7 +341,7 @@ def _task_from_dict(d: object, where: str, n: int = 40) -> Task:
             )
     if (
         d["plant"] not in PLANTS
-        or d["family"] not in FAMILIES
+        or d["family"] not in FAMILIES + EXTERNAL_FAMILIES
         or d["split"] not in ("tuning", "test")
     ):
         raise ValueError(
@@ -760,12 +764,41 @@ def load_tasks(path: str, settings: Settings = SETTINGS) -> list[Task]:
     return tasks
 
 
-def same_task(a: Task, b: Task, atol: float = 1e-9) -> bool:
-    """Whether two tasks agree: identical integers and strings, numbers to ``atol``."""
+def same_task(a: Task, b: Task, atol: float = 1e-9, *, ignore: Iterable[str] = ()) -> bool:
+    """Whether two tasks agree: identical integers and strings, numbers to ``atol``.
+
+    Parameters
+    ----------
+    a, b : Task
+        The tasks.
+    atol : float, optional
+        Absolute tolerance of the numbers (curvature, waypoints, targets).
+    ignore : iterable of str, optional
+        Fields left out of the comparison: ``ignore=("id", "split")`` asks whether
+        two tasks pose the same problem (rod, grasp, servoed nodes, targets), the
+        check that a tuning and a test suite share no task.
+
+    Returns
+    -------
+    bool
+        Whether every compared field agrees.
+
+    Raises
+    ------
+    ValueError
+        If ``ignore`` names a field that a task does not have.
+    """
     da, db = asdict(a), asdict(b)
     if da.keys() != db.keys():
         return False
-    for key in da:
+    skip = {ignore} if isinstance(ignore, str) else set(ignore)
+    unknown = sorted(str(k) for k in skip - da.keys())
+    if unknown:
+        raise ValueError(
+            f"ignore names fields a task does not have: {', '.join(unknown)} "
+            f"(a task has {', '.join(da)})"
+        )
+    for key in da.keys() - skip:
         x, y = da[key], db[key]
         if key in ("curvature", "waypoints", "targets"):
             xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)

@@ -16,6 +16,7 @@ import itertools
 import json
 import re
 import types
+import warnings
 
 import numpy as np
 import pytest
@@ -66,7 +67,10 @@ def test_the_constants_agree_with_each_other():
     assert B.CONDITIONS["noise"]["noise"] > 0 and B.CONDITIONS["noise"]["delay"] == 0
     assert B.CONDITIONS["delay"]["delay"] > 0 and B.CONDITIONS["delay"]["noise"] == 0
     assert 0 < B.MAX_TASK_STRAIN < B.SETTINGS.loop.max_strain
-    assert set(B.CONTROLLERS) == set(B.GRIDS)
+    # the benchmark runs the seven controllers of its stored results by default, the first
+    # seven of the library's in its order; every controller the library knows has a grid
+    assert B.CONTROLLERS == asap.CONTROLLERS[: len(B.CONTROLLERS)] and len(B.CONTROLLERS) == 7
+    assert set(B.GRIDS) == set(asap.CONTROLLERS)
 
 
 def test_every_controller_tunes_its_gain_first_from_the_library_defaults():
@@ -531,6 +535,7 @@ BEST = {
     "broyden": {"gain": 2.0, "alpha": 0.6},
     "arap": {"gain": 1.0},
     "oracle": {"gain": 0.5},
+    "broyden-safe": {"gain": 0.5, "alpha": 1.0, "min_step": 0.002},
 }
 
 
@@ -549,6 +554,7 @@ class SpyRunner:
         self.submitted: list = []
         self.environments = [asapbook.runner.worker_environment() | {"processes": 1}]
         self.busy_time = 0.0
+        self.distributed = False  # the jobs run here, as with Runner(workers=1)
 
     def __enter__(self):
         return self
@@ -618,7 +624,7 @@ def test_tune_searches_each_grid_one_parameter_at_a_time_on_the_tuning_tasks():
     # every value of a grid on every tuning task under every tuning condition
     n_tasks = sum(len(ts) for ts in tuning.values())
     per_value = n_tasks * len(B.TUNING_CONDITIONS)
-    assert len(jobs) == per_value * sum(len(v) for g in B.GRIDS.values() for v in g.values())
+    assert len(jobs) == per_value * sum(len(v) for c in B.CONTROLLERS for v in B.GRIDS[c].values())
     # a success rate in a sweep row is the share of those runs that succeeded
     row = sweeps["arap"]["asap"]["gain"][2]
     assert row == {"value": 2.0, "success_rate": 1.0, "median_final_error": 5e-4}
@@ -633,6 +639,20 @@ def test_broyden_without_dr_starts_from_the_default_decay():
     assert {job[1] for _, batch in spy.batches for job in batch} == {"asap", "broyden"}
 
 
+def test_the_guarded_broyden_is_tuned_when_asked_for_after_dr_and_from_its_decay():
+    tuning = {"arap": [tuning_task(0)]}
+    spy = SpyRunner()
+    chosen, sweeps = B.tune(spy, tuning, SHORT, controllers=("dr", "broyden", "broyden-safe"))
+    assert chosen["arap"]["broyden-safe"] == {**BEST["broyden-safe"], "k": BEST["dr"]["k"]}
+    assert chosen["arap"]["broyden"] == {**BEST["broyden"], "k": BEST["dr"]["k"]}
+    # DR's rounds first, then the two that start from it; the guarded one on adaptive ASAP's grid
+    assert {job[1] for job in spy.batches[0][1]} == {"dr"}
+    assert {job[1] for _, batch in spy.batches[2:] for job in batch} == {"broyden", "broyden-safe"}
+    assert B.GRIDS["broyden-safe"] == B.GRIDS["asap-adaptive"]
+    assert set(sweeps["arap"]["broyden-safe"]) == set(B.GRIDS["broyden-safe"])
+
+
+@pytest.mark.filterwarnings("ignore:run_suite runs in this process:RuntimeWarning")
 def test_run_suite_tunes_on_the_tuning_suite_and_tests_on_the_test_suite(monkeypatch):
     spies = []
 
@@ -729,3 +749,49 @@ def test_tuning_runs_are_real_runs_with_the_tuning_budget(arap_suites, monkeypat
     errors = {v: [o["final_error"] for j, o in results if j[3]["gain"] == v] for v in (0.5, 1, 2)}
     best = min(errors, key=lambda v: np.median(errors[v]))
     assert chosen["arap"]["asap"] == {"gain": best}
+
+
+def test_same_task_can_compare_what_a_task_poses_apart_from_its_id_and_split():
+    rest_of = B.generate_tasks(2, "elastic", B.TEST_SEED, B.SETTINGS)
+    t = rest_of[0]
+    relabelled = dataclasses.replace(t, split="tuning", id=t.id + 1000)
+    # with the labels compared, a relabelled copy looks like another task ...
+    assert not B.same_task(t, relabelled)
+    # ... without them it is the same problem, and another draw is not
+    assert B.same_task(t, relabelled, ignore=("id", "split"))
+    assert not B.same_task(rest_of[1], relabelled, ignore=("id", "split"))
+    moved = dataclasses.replace(relabelled, targets=[[x + 1e-6, y] for x, y in t.targets])
+    assert not B.same_task(t, moved, ignore=("id", "split"))
+    with pytest.raises(ValueError, match="colour"):
+        B.same_task(t, t, ignore=("colour",))
+
+
+@pytest.mark.parametrize("threads", ["1", "4", None])
+def test_run_suite_in_this_process_warns_unless_blas_is_pinned_to_one_thread(monkeypatch, threads):
+    from asapbook.runner import BLAS_THREAD_VARIABLES
+
+    for name in BLAS_THREAD_VARIABLES:
+        monkeypatch.setenv(name, "1")
+    if threads is None:
+        monkeypatch.delenv("MKL_NUM_THREADS")
+    else:
+        monkeypatch.setenv("OPENBLAS_NUM_THREADS", threads)
+
+    class Stop(Exception):
+        pass
+
+    def stop(*args, **kwargs):
+        raise Stop  # the suites are not drawn: only what run_suite says before them
+
+    monkeypatch.setattr(run_module, "_suite", stop)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises((Stop, RuntimeError)):  # the stopped draw, perhaps through the runner
+            B.run_suite(1, 1, workers=1, log=None, plants=("arap",), controllers=("asap",))
+    said = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
+    if threads == "1":
+        assert said == []
+    else:
+        (msg,) = said
+        unpinned = "OPENBLAS_NUM_THREADS" if threads == "4" else "MKL_NUM_THREADS"
+        assert unpinned in msg and "scripts/run_benchmark.py" in msg

@@ -14,6 +14,7 @@ import importlib.util
 import json
 import math
 import re
+import warnings
 from itertools import product
 from pathlib import Path
 
@@ -562,9 +563,11 @@ def load_script():
 @pytest.fixture(scope="module")
 def small_benchmark():
     """A tiny benchmark: one plant, two controllers, two test tasks and one tuning task."""
-    tuning, test, stored = B.run_suite(
-        2, 1, workers=1, settings=SHORT, log=None, plants=["arap"], controllers=["asap", "dr"]
-    )
+    with warnings.catch_warnings():  # this process's BLAS threads: fine for a tiny benchmark
+        warnings.filterwarnings("ignore", "run_suite runs in this process", RuntimeWarning)
+        tuning, test, stored = B.run_suite(
+            2, 1, workers=1, settings=SHORT, log=None, plants=["arap"], controllers=["asap", "dr"]
+        )
     return tuning, test, json.loads(json.dumps(stored))
 
 
