@@ -313,6 +313,8 @@ API_MODULES = (
     "asap.plants",
     "asap.loop",
     "asapbook.benchmark",
+    "asapbook.benchmark.yu_tasks",
+    "asapbook.benchmark.declared",
     "asapbook.report",
     "asap.plots",
     "asapbook.experiments.fig3",

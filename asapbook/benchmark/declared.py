@@ -1,0 +1,143 @@
+"""The benchmark's second analysis, declared before its runs.
+
+The first benchmark (the stored ``data/benchmark/results.json``) scores a run a
+success at the first step whose true error is below 1 mm, tests its pairs in two
+families corrected apart, and tunes the controllers with unequal numbers of
+runs. Its next run is analysed as written here, fixed before a single run of it
+is made; the chapter asserts that its tables use exactly these choices.
+
+Scoring
+    A run arrives when the true ``||e_s||`` stays within the benchmark's tolerance
+    (``asapbook.benchmark.SUCCESS_TOL``, 1 mm) for
+    :data:`SETTLE_STEPS` consecutive control steps (2 s at dt = 0.1 s):
+    ``asap.LoopSettings(settle=SETTLE_STEPS)``. The same rule gives the budget
+    curves, and the tolerance sweep :data:`SWEEP` (2 and 3 mm: two and three
+    times the noise's standard deviation of 1 mm; 1 mm is the tolerance itself).
+
+Controllers
+    The seven of the first benchmark, the guarded Broyden (``"broyden-safe"``:
+    adaptive ASAP's three safeguards on Broyden's starting Jacobian, so that the
+    start is the only difference) and :data:`DEPLOYED`, the controller a user
+    would deploy: ASAP where :func:`asap.predict` says that it arrives, adaptive
+    ASAP otherwise (:func:`asap.choose_controller`).
+
+Tuning
+    Every controller gets :data:`TUNING_EVALUATIONS` grid values (one parameter at
+    a time, in the order given, the others at their best so far), each run on
+    every tuning task under each tuning condition: the same number of tuning runs
+    for every controller (:data:`EQUAL_GRIDS`).
+
+Tests
+    One primary family (:data:`PRIMARY`), Holm over all of it at
+    :data:`ALPHA`, with pairs whose outcomes agree on every task counted once
+    (:func:`asapbook.stats.declared_family`):
+
+    * the deployed controller against ASAP alone, clean and under noise, on each
+      rod (exact McNemar, two-sided);
+    * the deployed controller not worse than adaptive ASAP, the guarded Broyden
+      and the oracle by more than :data:`MARGIN` (Tango's paired non-inferiority
+      test, one-sided), clean and under noise, on each rod;
+    * adaptive ASAP against the guarded Broyden (the starting Jacobian's effect),
+      clean and under noise, on each rod (exact McNemar).
+
+    Every other comparison the chapter shows is secondary and labelled so.
+"""
+
+from __future__ import annotations
+
+from .protocol import CONTROLLERS
+from .tasks import PLANTS
+
+__all__ = [
+    "ALPHA",
+    "CONTROLLERS_V2",
+    "DEPLOYED",
+    "EQUAL_GRIDS",
+    "MARGIN",
+    "PRIMARY",
+    "PRIMARY_CONDITIONS",
+    "SETTLE_STEPS",
+    "SWEEP",
+    "TUNING_EVALUATIONS",
+    "tuning_evaluations",
+]
+
+#: Consecutive control steps within the tolerance that make an arrival (2 s at dt = 0.1 s).
+SETTLE_STEPS = 20
+#: Tolerances [m] watched besides the benchmark's 1 mm: two and three times the noise's
+#: standard deviation (1 mm).
+SWEEP = (0.002, 0.003)
+#: The deployed controller's name in the benchmark: ASAP where the offline prediction says it
+#: arrives, adaptive ASAP otherwise.
+DEPLOYED = "asap-deployed"
+#: The controllers of the second benchmark, in the order it reports them.
+CONTROLLERS_V2 = (*CONTROLLERS, "broyden-safe", DEPLOYED)
+#: Non-inferiority margin: a success rate at most this much (a fraction) below the reference's.
+MARGIN = 0.05
+#: Family-wise error rate of the primary family (Holm).
+ALPHA = 0.05
+#: The sensing conditions of the primary tests (delay is secondary).
+PRIMARY_CONDITIONS = ("clean", "noise")
+#: Grid values each controller is tuned over (the sum over its parameters).
+TUNING_EVALUATIONS = 9
+#: The tuning grids of the second benchmark: every controller :data:`TUNING_EVALUATIONS`
+#: values in all; the deployed controller is tuned as its two parts are (it has no grid).
+EQUAL_GRIDS: dict[str, dict[str, tuple]] = {
+    "asap": {"gain": (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0)},
+    "arap-rest": {"gain": (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0)},
+    "asap-adaptive": {
+        "gain": (0.5, 1.0, 2.0),
+        "alpha": (0.2, 0.5, 1.0),
+        "min_step": (0.002, 0.01, 0.03),
+    },
+    "dr": {"gain": (0.5, 1.0, 2.0), "k": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0)},
+    "broyden": {"gain": (0.5, 1.0, 2.0), "alpha": (0.05, 0.1, 0.2, 0.3, 0.6, 1.0)},
+    "arap": {"gain": (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0)},
+    "oracle": {"gain": (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0)},
+    "broyden-safe": {
+        "gain": (0.5, 1.0, 2.0),
+        "alpha": (0.2, 0.5, 1.0),
+        "min_step": (0.002, 0.01, 0.03),
+    },
+}
+
+#: The primary family: ``(plant, condition, kind, a, b)``, ``kind`` "difference" (exact
+#: McNemar, two-sided) or "non-inferiority" (a not worse than b by more than :data:`MARGIN`).
+PRIMARY: tuple[tuple[str, str, str, str, str], ...] = tuple(
+    [
+        (plant, cond, "difference", DEPLOYED, "asap")
+        for plant in PLANTS
+        for cond in PRIMARY_CONDITIONS
+    ]
+    + [
+        (plant, cond, "non-inferiority", DEPLOYED, ref)
+        for plant in PLANTS
+        for cond in PRIMARY_CONDITIONS
+        for ref in ("asap-adaptive", "broyden-safe", "oracle")
+    ]
+    + [
+        (plant, cond, "difference", "asap-adaptive", "broyden-safe")
+        for plant in PLANTS
+        for cond in PRIMARY_CONDITIONS
+    ]
+)
+
+
+def tuning_evaluations(grids: dict[str, dict[str, tuple]]) -> dict[str, int]:
+    """The number of grid values each controller is tuned over.
+
+    Tuning is one parameter at a time (:func:`asapbook.benchmark.tune`), so a
+    controller's tuning runs are this number times the tuning tasks times the
+    tuning conditions.
+
+    Parameters
+    ----------
+    grids : dict
+        Controller name to its grid (parameter name to the values tried).
+
+    Returns
+    -------
+    dict
+        Controller name to the sum of its grids' lengths.
+    """
+    return {name: sum(len(values) for values in grid.values()) for name, grid in grids.items()}
