@@ -101,7 +101,7 @@ sphinx:
     # NumPy, SciPy and matplotlib are not documented in the book, and it is read offline (no
     # intersphinx): their names in signatures and types are not links
     nitpick_ignore_regex:
-      - [py:.*, "\\(?(numpy|np|scipy|matplotlib|ipywidgets|pathlib)\\..*"]
+      - [py:.*, "\\(?(numpy|np|scipy|matplotlib|ipywidgets|pathlib|collections)\\..*"]
       - [py:class, "(ArrayLike|NDArray|FuncAnimation)"]
     # MathJax 3.2.2 is copied into _build/html/_mathjax by book/_ext/mathjax_offline.py.
     # Sphinx prefixes a relative path with _static/, hence the leading "../".

@@ -703,7 +703,7 @@ def declared_family(
 
     Parameters
     ----------
-    comparisons : sequence of Comparison or mapping
+    comparisons : sequence of Comparison or dict
         The comparisons, each a :class:`Comparison` or a mapping of its fields
         (``label``, ``a``, ``b`` and optionally ``kind``, ``margin``, ``names``).
     alpha : float, optional

@@ -773,7 +773,7 @@ def same_task(a: Task, b: Task, atol: float = 1e-9, *, ignore: Iterable[str] = (
         The tasks.
     atol : float, optional
         Absolute tolerance of the numbers (curvature, waypoints, targets).
-    ignore : iterable of str, optional
+    ignore : tuple of str, optional
         Fields left out of the comparison: ``ignore=("id", "split")`` asks whether
         two tasks pose the same problem (rod, grasp, servoed nodes, targets), the
         check that a tuning and a test suite share no task.
