@@ -3,6 +3,7 @@
     python scripts/recheck_mujoco_convergence.py --workers 2 # every stored MuJoCo run
     python scripts/recheck_mujoco_convergence.py --runs 5    # a quick look: 5 runs
     python scripts/recheck_mujoco_convergence.py --runs 50 --seed 3
+    python scripts/recheck_mujoco_convergence.py --workers 2 --save changed.json
 
 ``asap.plants.MujocoRod`` calls a settle converged only when, besides its last
 step being small, the force balance holds (the largest net force on a free node
@@ -24,6 +25,10 @@ benchmark ran them, and reports
 * the chapter's count of runs with an unfinished settle and their share of the
   control steps, before and after.
 
+With ``--save PATH`` the changed runs are written to a JSON file (their index in the
+results file, the stored run and the re-made one), so that each change can be traced,
+for instance by re-making the same runs with an older version of the code.
+
 Progress goes to stderr. Exit status: 0 if no headline cell or verdict moves, 1 if
 one does, 2 if the files are missing or invalid.
 """
@@ -31,6 +36,7 @@ one does, 2 if the files are missing or invalid.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from collections import Counter
@@ -128,6 +134,12 @@ def main(argv: list[str] | None = None) -> int:
         default=os.path.join(ROOT, "data", "benchmark"),
         help="folder of results.json and tasks_mujoco.json (default data/benchmark)",
     )
+    ap.add_argument(
+        "--save",
+        default=None,
+        metavar="PATH",
+        help="write the changed runs (index, stored, re-made) to this JSON file",
+    )
     args = ap.parse_args(argv)
     if args.runs is not None and args.runs < 1:
         ap.error(f"--runs must be at least 1, got {args.runs}")
@@ -163,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             )
     fresh_runs = list(stored)
     changed: Counter = Counter()
-    outcome, any_change, listed = 0, 0, []
+    outcome, any_change, listed, saved = 0, 0, [], []
     jobs = []
     for i in mine:
         old = stored[i]
@@ -185,7 +197,13 @@ def main(argv: list[str] | None = None) -> int:
             outcome += 1
         if fields and len(listed) < 20:
             listed.append((i, old, new, fields))
+        if fields:
+            saved.append({"index": i, "fields": fields, "stored": old, "remade": new})
         fresh_runs[i] = {**old, **{g: new[g] for g in B.DETERMINISTIC_FIELDS}}
+    if args.save is not None:
+        with open(args.save, "w", encoding="utf-8") as fh:
+            json.dump({"results": path, "changed": saved}, fh, indent=1, default=str)
+        _say(f"{len(saved)} changed runs written to {args.save}")
     print(f"{len(mine)} stored {PLANT} runs re-made under the force-balance rule")
     print(f"  runs that change in any reproduced field: {any_change}")
     for f in B.DETERMINISTIC_FIELDS:
