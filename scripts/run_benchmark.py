@@ -4,6 +4,17 @@
     python scripts/run_benchmark.py --tasks 10 --tuning-tasks 4   # a quick smaller run, elsewhere
     python scripts/run_benchmark.py --workers 1                  # in this process, no Dask
     python scripts/run_benchmark.py --scheduler tcp://HOST:8786  # on an existing Dask cluster
+    python scripts/run_benchmark.py --declared                   # the second benchmark, as declared
+
+The default is the first benchmark: seven controllers, a success at the first step within 1 mm.
+``--declared`` runs the second with the choices fixed before its runs in
+:mod:`asapbook.benchmark.declared`: the arrival rule (within 1 mm on ``SETTLE_STEPS`` consecutive
+steps) and the tolerance sweep (``DECLARED_SETTINGS``), the nine controllers of
+``CONTROLLERS_V2`` (the deployed one among them, tuned as its two parts are), the equal tuning
+grids ``EQUAL_GRIDS``, and Yu et al.'s 100 desired shapes on every rod beside the test suite
+(ids from ``EXTERNAL_FIRST_ID``, under ``EXTERNAL_CONDITIONS``). It writes to
+``data/benchmark-declared`` (``data/benchmark-declared-small`` for a smaller run), never over the
+first benchmark's files.
 
 Steps (:func:`asapbook.benchmark.run_suite`): (1) draw the tuning and the test suites of every plant
 (seeds fixed before tuning) and save them in ``data/benchmark/tasks_<plant>.json``; (2) tune every
@@ -30,6 +41,7 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_name] = "1"
 
 from asapbook import benchmark as B  # noqa: E402
+from asapbook.benchmark import declared as D  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -55,21 +67,55 @@ def main(argv=None) -> int:
         help="address of an existing Dask scheduler to run on (instead of --workers)",
     )
     ap.add_argument(
-        "--out", default=None, help="results folder (default data/benchmark for the full run)"
+        "--out",
+        default=None,
+        help="results folder (default data/benchmark for the full run; with --declared, "
+        "data/benchmark-declared)",
+    )
+    ap.add_argument(
+        "--declared",
+        action="store_true",
+        help="run the second benchmark with the choices of asapbook.benchmark.declared",
+    )
+    ap.add_argument(
+        "--external-tasks",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --declared: only the first N of Yu et al.'s shapes (default all 100)",
     )
     args = ap.parse_args(argv)
+    if args.external_tasks is not None and not args.declared:
+        ap.error("--external-tasks is for the declared benchmark: give --declared too")
+    if args.external_tasks is not None and args.external_tasks < 1:
+        ap.error(f"--external-tasks must be at least 1, got {args.external_tasks}")
     if args.scheduler is not None and args.workers is not None:
         ap.error("--workers and --scheduler exclude each other: a cluster brings its own workers")
     if args.workers is not None and args.workers < 1:
         ap.error(f"--workers must be at least 1, got {args.workers}")
     full = args.tasks >= 200
-    out = args.out or os.path.join(ROOT, "data", "benchmark" if full else "benchmark-small")
+    if args.declared:  # a smaller declared run never takes the full run's folder
+        full = full and args.tuning_tasks >= 20 and args.external_tasks is None
+    folder = "benchmark-declared" if args.declared else "benchmark"
+    out = args.out or os.path.join(ROOT, "data", folder if full else f"{folder}-small")
     os.makedirs(out, exist_ok=True)
-    tuning, test, payload = B.run_suite(
-        args.tasks, args.tuning_tasks, args.workers, scheduler=args.scheduler
-    )
+    if args.declared:
+        settings = D.DECLARED_SETTINGS
+        tuning, test, payload = B.run_suite(
+            args.tasks, args.tuning_tasks, args.workers, settings=settings,
+            scheduler=args.scheduler, controllers=D.CONTROLLERS_V2, grids=D.EQUAL_GRIDS,
+            external=True, external_conditions=D.EXTERNAL_CONDITIONS,
+            external_tasks=args.external_tasks,
+        )  # fmt: skip
+    else:
+        settings = B.SETTINGS
+        tuning, test, payload = B.run_suite(
+            args.tasks, args.tuning_tasks, args.workers, scheduler=args.scheduler
+        )
     for plant in test:
-        B.save_tasks(tuning[plant] + test[plant], os.path.join(out, f"tasks_{plant}.json"))
+        B.save_tasks(
+            tuning[plant] + test[plant], os.path.join(out, f"tasks_{plant}.json"), settings
+        )
     path = os.path.join(out, "results.json")
     B.write_results(payload, path)
     print(

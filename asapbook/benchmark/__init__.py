@@ -4,12 +4,17 @@
 * :mod:`asapbook.benchmark.protocol`: the sensing conditions and the tuning grids;
 * :mod:`asapbook.benchmark.run`: one run (:func:`run_one`) and the whole suite (:func:`run_suite`);
 * :mod:`asapbook.benchmark.results`: the results file (:func:`write_results`, :func:`load_results`)
-  and the tables the book's chapter draws from it.
+  and the tables the book's chapter draws from it;
+* :mod:`asapbook.benchmark.declared`: the second benchmark's analysis, declared before its runs,
+  and how it is run (``scripts/run_benchmark.py --declared``);
+* :mod:`asapbook.benchmark.yu_tasks`: another lab's desired shapes as test tasks.
 """
 
 from .protocol import CONDITIONS, CONTROLLERS, DEFAULTS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
 from .results import (
+    BENCHMARK_CONTROLLERS,
     DETERMINISTIC_FIELDS,
+    LATER_FIELDS,
     RESULT_KEYS,
     TIMING_FIELDS,
     Result,
@@ -32,9 +37,13 @@ from .results import (
 )
 from .run import (
     RUN_COST,
+    deployed_choice,
+    deployed_params,
+    prediction_loop,
     replay,
     run_one,
     run_suite,
+    split_deployed,
     tune,
     tuning_score,
 )
@@ -63,6 +72,7 @@ from .tasks import (
 )
 
 __all__ = [
+    "BENCHMARK_CONTROLLERS",
     "BUDGETS",
     "CONDITIONS",
     "CONTROLLERS",
@@ -72,6 +82,7 @@ __all__ = [
     "FAMILIES",
     "GRIDS",
     "IMPERFECTION",
+    "LATER_FIELDS",
     "MAX_TASK_STRAIN",
     "PLANTS",
     "RESULT_KEYS",
@@ -89,6 +100,8 @@ __all__ = [
     "Settings",
     "Task",
     "budget_curve",
+    "deployed_choice",
+    "deployed_params",
     "drive",
     "generate_tasks",
     "grouped",
@@ -100,6 +113,7 @@ __all__ = [
     "missing_runs",
     "paired_tests",
     "pick_reruns",
+    "prediction_loop",
     "replay",
     "results_payload",
     "run_one",
@@ -108,6 +122,7 @@ __all__ = [
     "same_task",
     "save_tasks",
     "select",
+    "split_deployed",
     "success_at",
     "success_rate",
     "suites",

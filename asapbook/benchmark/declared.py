@@ -45,14 +45,20 @@ Tests
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from .protocol import CONTROLLERS
-from .tasks import PLANTS
+from .tasks import PLANTS, SETTINGS, Settings
 
 __all__ = [
     "ALPHA",
     "CONTROLLERS_V2",
+    "DECLARED_SETTINGS",
     "DEPLOYED",
+    "DEPLOYED_PARTS",
     "EQUAL_GRIDS",
+    "EXTERNAL_CONDITIONS",
+    "EXTERNAL_FIRST_ID",
     "MARGIN",
     "PRIMARY",
     "PRIMARY_CONDITIONS",
@@ -141,3 +147,25 @@ def tuning_evaluations(grids: dict[str, dict[str, tuple]]) -> dict[str, int]:
         Controller name to the sum of its grids' lengths.
     """
     return {name: sum(len(values) for values in grid.values()) for name, grid in grids.items()}
+
+
+# ---------------------------------------------------------------------------------------
+# How the declared benchmark is run (none of these changes a choice above)
+# ---------------------------------------------------------------------------------------
+
+#: The deployed controller's two parts: the controller it deploys where the offline
+#: prediction says the offline law arrives, and the one it deploys wherever it does not.
+#: Each part keeps its own tuned parameters.
+DEPLOYED_PARTS = ("asap", "asap-adaptive")
+#: The benchmark's settings with the declared arrival rule and tolerance sweep: the rods and
+#: the robot of the first benchmark, ``settle`` = :data:`SETTLE_STEPS`, ``sweep`` = :data:`SWEEP`.
+DECLARED_SETTINGS: Settings = replace(
+    SETTINGS, loop=SETTINGS.loop.replace(settle=SETTLE_STEPS, sweep=SWEEP)
+)
+#: The id of the first of Yu et al.'s tasks on a rod (task ``k`` has id ``EXTERNAL_FIRST_ID + k``),
+#: above every id of the generated test suite, so that no two test tasks of a rod share one.
+EXTERNAL_FIRST_ID = 1000
+#: The sensing conditions Yu et al.'s tasks are run under: those of the primary tests. Nearly
+#: every run on them goes to the full step budget, and a third condition would add a third
+#: to the benchmark's longest part.
+EXTERNAL_CONDITIONS = PRIMARY_CONDITIONS

@@ -11,10 +11,12 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from asap.control import CONTROLLERS as KNOWN_CONTROLLERS
+from asap.control import CONTROLLERS as LIBRARY_CONTROLLERS
+from asap.prediction import REASONS as PREDICTION_REASONS
 from asapbook.report import Table
 from asapbook.stats import bootstrap_median, holm, mcnemar, wilson_interval
 
+from .declared import DEPLOYED, DEPLOYED_PARTS
 from .protocol import CONDITIONS, CONTROLLERS, GRIDS, TUNING_CONDITIONS, TUNING_STEPS
 from .tasks import (
     BUDGETS,
@@ -32,8 +34,14 @@ from .tasks import (
     _read_json,
 )
 
+#: The controllers a benchmark run may have: the library's (:data:`asap.CONTROLLERS`) and the
+#: deployed one (``asapbook.benchmark.declared.DEPLOYED``).
+BENCHMARK_CONTROLLERS = (*LIBRARY_CONTROLLERS, DEPLOYED)
+
 __all__ = [
+    "BENCHMARK_CONTROLLERS",
     "DETERMINISTIC_FIELDS",
+    "LATER_FIELDS",
     "OPTIONAL_KEYS",
     "RESULT_KEYS",
     "TIMING_FIELDS",
@@ -59,7 +67,32 @@ __all__ = [
 
 @dataclass
 class Result:
-    """Metrics of one run (task x controller x condition)."""
+    """Metrics of one run (task x controller x condition).
+
+    The last four fields came with the arrival rule (``asap.LoopSettings.settle``) and
+    the deployed controller; a run stored before them lacks them (:data:`LATER_FIELDS`).
+
+    Attributes
+    ----------
+    success : bool
+        The run arrived: the true ``||e_s||`` within the loop's ``tol`` on ``settle``
+        consecutive steps (:attr:`asap.Record.converged`).
+    steps : int
+        The control steps taken; for a success, the step that completed the settling
+        window (the time to success in steps).
+    arrived_at : int or None
+        For a success, the window's first step (``steps - settle + 1``); None otherwise.
+    hover_share : float or None
+        :attr:`asap.Record.hover_share`: the share of the steps from the first one within
+        ``tol`` to the end that were within it; None if none was.
+    settled : list
+        ``[tolerance, step or None]`` for each tolerance of the loop's ``sweep``, in its
+        order (:attr:`asap.Record.settled_at`: the step that completed a window within it).
+    choice : str or None
+        For the deployed controller (``asapbook.benchmark.declared.DEPLOYED``), the
+        controller it deployed on the task, ``"asap"`` or ``"asap-adaptive"``; None for
+        every other controller.
+    """
 
     task: int
     plant: str
@@ -79,6 +112,10 @@ class Result:
     unsettled: int = 0  # control steps whose settle of the plant did not converge
     split: str = "test"
     params: dict = field(default_factory=dict)
+    arrived_at: int | None = None
+    hover_share: float | None = None
+    settled: list = field(default_factory=list)
+    choice: str | None = None
 
 
 #: Keys a results file must have (checked by :func:`write_results` and :func:`load_results`).
@@ -87,15 +124,21 @@ RESULT_KEYS = (
     "sweeps", "chosen", "results", "table",
 )  # fmt: skip
 
+LATER_FIELDS = ("arrived_at", "hover_share", "settled", "choice")
+"""Result fields that runs stored before the arrival rule lack (a file's runs have all of
+them or none): :func:`same_result` compares one only when both runs have it."""
 DETERMINISTIC_FIELDS = (
     "success", "steps", "final_error", "path_length", "max_stretch", "max_compression", "sensed_nodes",
-    "blocked", "unsettled",
+    "blocked", "unsettled", *LATER_FIELDS,
 )  # fmt: skip
-"""Result fields that a re-run must reproduce (timings are not among them)."""
+"""Result fields that a re-run must reproduce (timings are not among them); those of
+:data:`LATER_FIELDS` where both runs have them."""
 TIMING_FIELDS = ("step_time_us", "run_time_s")
 """Result fields that are measured times (they differ from run to run and machine to machine)."""
 
 _RESULT_FIELDS = {f.name: f.type for f in fields(Result)}
+#: the fields every stored run has
+_BASE_FIELDS = tuple(k for k in _RESULT_FIELDS if k not in LATER_FIELDS)
 
 
 def _is_list_of(typ: type) -> Callable[[object], bool]:
@@ -117,9 +160,48 @@ _PAYLOAD_TYPES = {
 }
 
 
-def success_at(result: dict, budget: int = STEP_BUDGET) -> bool:
-    """Whether a run succeeded within ``budget`` steps (it stops at success: ``steps`` is when)."""
-    return bool(result["success"]) and int(result["steps"]) <= budget
+def success_at(result: dict, budget: int = STEP_BUDGET, tol: float | None = None) -> bool:
+    """Whether a run succeeded within ``budget`` steps.
+
+    A run stops when it arrives, so ``steps`` is when: under the arrival rule
+    (``asap.LoopSettings.settle`` = W > 1) it is the step that completed the
+    window of W consecutive steps within the tolerance, and a success within
+    ``budget`` is a window completed by step ``budget`` (``steps <= budget``), the
+    run a budget of ``budget`` steps would have made a success. The window's
+    first step (``arrived_at``) is not the criterion: a run whose window started
+    before ``budget`` but completed after it did not arrive within it. With W = 1
+    (the runs stored before the rule) the two are the same step.
+
+    Parameters
+    ----------
+    result : dict
+        A run (:class:`Result` as a dict).
+    budget : int, optional
+        The step budget.
+    tol : float, optional
+        A tolerance of the run's sweep (``asap.LoopSettings.sweep``) to judge it by
+        instead of its own: success is a window within ``tol`` completed by step
+        ``budget`` (its ``settled`` step). None (the default): the run's own tolerance.
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    ValueError
+        If ``tol`` is not a tolerance the run's ``settled`` lists.
+    """
+    if tol is None:
+        return bool(result["success"]) and int(result["steps"]) <= budget
+    for swept, step in result.get("settled", ()):
+        if math.isclose(swept, tol, rel_tol=1e-12, abs_tol=0.0):
+            return step is not None and int(step) <= budget
+    listed = [t for t, _ in result.get("settled", ())]
+    raise ValueError(
+        f"the run{_run_label(result)} was not judged at the tolerance {tol!r}: its sweep "
+        f"lists {listed or 'none'}"
+    )
 
 
 def summarise(results: list[dict], budgets: Sequence[int] = BUDGETS) -> list[dict]:
@@ -158,14 +240,51 @@ def results_payload(
     controllers: Sequence[str] = CONTROLLERS,
     tuning_time_s: float = float("nan"),
     compute_time_s: float = float("nan"),
+    grids: dict[str, dict[str, Sequence[float]]] = GRIDS,
+    external: dict | None = None,
+    choices: dict | None = None,
 ) -> dict:
     """The JSON object of a results file: settings, the tuning set-up and sweeps, every test run, the
     headline.
 
-    ``wall_time_s`` is the whole run's wall time, ``tuning_time_s`` the part until the tuning
-    ended (the suites drawn, the parameters tuned) and ``compute_time_s`` the seconds the jobs
-    computed, summed over the jobs (about the wall time on one worker)."""
-    return {
+    Parameters
+    ----------
+    settings : Settings
+        Rods and loop (the loop's arrival rule ``settle`` and tolerance ``sweep``
+        among them, stored when they are not the defaults).
+    sweeps, chosen : dict
+        What :func:`asapbook.benchmark.tune` returned (``chosen`` with the deployed
+        controller's parameters, if it ran).
+    results : list of dict
+        Every test run.
+    wall_time_s : float
+        The whole run's wall time [s].
+    tuning_tasks : int
+        Tuning tasks per plant.
+    plants, controllers : sequence of str, optional
+        What ran.
+    tuning_time_s : float, optional
+        The wall time until the tuning ended (the suites drawn, the parameters tuned).
+    compute_time_s : float, optional
+        The seconds the jobs computed, summed over the jobs (about the wall time on
+        one worker).
+    grids : dict, optional
+        The tuning grids used (default the first benchmark's ``GRIDS``); the deployed
+        controller, tuned as its parts are, has an empty one.
+    external : dict, optional
+        Other labs' tasks run beside the test suite: ``{"family", "tasks", "first_id",
+        "conditions"}`` (their family, how many per plant, the id of the first, the
+        sensing conditions they ran under); left out when None.
+    choices : dict, optional
+        The deployed controller's choice on each task: plant to rows ``{"task",
+        "choice", "reason", "time_s"}`` (the controller deployed, the prediction's
+        reason, its process time [s]); left out when None.
+
+    Returns
+    -------
+    dict
+    """
+    out = {
         "settings": settings.to_dict(),
         "success_tol": settings.loop.tol,
         "budgets": list(BUDGETS),
@@ -177,7 +296,10 @@ def results_payload(
             "seeds": {"tuning": TUNING_SEED, "test": TEST_SEED},
             "conditions": list(TUNING_CONDITIONS),
             "steps": TUNING_STEPS,
-            "grids": {c: {k: list(v) for k, v in GRIDS[c].items()} for c in controllers},
+            "grids": {
+                c: {} if c == DEPLOYED else {k: list(v) for k, v in grids[c].items()}
+                for c in controllers
+            },
         },
         "sweeps": sweeps,
         "chosen": chosen,
@@ -192,6 +314,11 @@ def results_payload(
         "results": results,
         "table": summarise(results),
     }
+    if external is not None:
+        out["external"] = external
+    if choices is not None:
+        out["choices"] = choices
+    return out
 
 
 def write_results(payload: dict, path: str) -> None:
@@ -203,7 +330,13 @@ def write_results(payload: dict, path: str) -> None:
 
 
 #: Top-level entries a results file may have besides :data:`RESULT_KEYS`.
-OPTIONAL_KEYS = ("machine", "wall_time_s", "tuning_time_s", "compute_time_s")
+OPTIONAL_KEYS = (
+    "machine", "wall_time_s", "tuning_time_s", "compute_time_s", "external", "choices",
+)  # fmt: skip
+_TIME_KEYS = ("wall_time_s", "tuning_time_s", "compute_time_s")
+#: The keys of the optional ``external`` entry (other labs' tasks) and of a row of ``choices``.
+_EXTERNAL_KEYS = ("family", "tasks", "first_id", "conditions")
+_CHOICE_KEYS = ("task", "choice", "reason", "time_s")
 
 #: The keys of a row of the headline table (:func:`summarise`), besides one
 #: ``success_<budget>`` per budget.
@@ -241,9 +374,12 @@ def _run_label(r: dict) -> str:
 
 def _check_run(r: object, i: int, path: str, ctx: dict) -> tuple:
     """One run of a results file, checked whole; returns its key (plant, split, task, ...)."""
-    if not isinstance(r, dict) or set(r) != set(_RESULT_FIELDS):
+    if not isinstance(r, dict) or set(r) not in (set(_BASE_FIELDS), set(_RESULT_FIELDS)):
         got = sorted(r) if isinstance(r, dict) else type(r).__name__
-        raise ValueError(f"{path}: run {i} must have the keys {sorted(_RESULT_FIELDS)}, got {got}")
+        raise ValueError(
+            f"{path}: run {i} must have the keys {sorted(_BASE_FIELDS)}, and all or none of "
+            f"{list(LATER_FIELDS)}, got {got}"
+        )
     label = _run_label(r)
     for key in _RUN_BOOLS:
         if not isinstance(r[key], bool):
@@ -301,7 +437,79 @@ def _check_run(r: object, i: int, path: str, ctx: dict) -> tuple:
             f"{path}: run {i}{label} is both a success and 'blocked': a blocked run ended "
             "without reaching its targets"
         )
+    if "arrived_at" in r:
+        _check_arrival(r, f"{path}: run {i}", label, ctx)
+    elif r["controller"] == DEPLOYED:
+        raise ValueError(
+            f"{path}: run {i}{label} of the deployed controller lacks {list(LATER_FIELDS)}: "
+            "its 'choice' says which controller it deployed"
+        )
     return (r["plant"], r["split"], r["task"], r["controller"], r["condition"])
+
+
+def _check_arrival(r: dict, where: str, label: str, ctx: dict) -> None:
+    """The fields of a run that came with the arrival rule and the deployed controller."""
+    steps, settle, success = r["steps"], ctx["settle"], r["success"]
+    at = r["arrived_at"]
+    if at is not None and not _is_int(at):
+        raise ValueError(f"{where} has a non-integer 'arrived_at'{label}: an integer or None")
+    if success != (at is not None) or (success and at != steps - settle + 1):
+        expect = f"{steps - settle + 1} (steps - settle + 1)" if success else "None"
+        raise ValueError(
+            f"{where} has 'arrived_at' = {at!r}{label}: a {'success' if success else 'failure'} "
+            f"of {steps} steps under settle = {settle} arrived at {expect}"
+        )
+    share = r["hover_share"]
+    if share is not None and not (_is_finite(share) and 0 <= share <= 1):
+        raise ValueError(
+            f"{where} has 'hover_share' = {share!r}{label}: a number in [0, 1] or None was expected"
+        )
+    if success and share is None:
+        raise ValueError(
+            f"{where} has 'hover_share' = None{label}: a success was within its tolerance"
+        )
+    settled = r["settled"]
+    ok = isinstance(settled, list) and all(
+        isinstance(pair, list)
+        and len(pair) == 2
+        and _is_finite(pair[0])
+        and (pair[1] is None or (_is_int(pair[1]) and 0 <= pair[1] <= steps))
+        for pair in settled
+    )
+    if not ok:
+        raise ValueError(
+            f"{where} has 'settled' = {settled!r:.80}{label}: a list of [tolerance, step or "
+            f"None] pairs, each step in [0, {steps}], was expected"
+        )
+    tols = [t for t, _ in settled]
+    if tols != list(ctx["sweep"]):
+        raise ValueError(
+            f"{where} has 'settled' at the tolerances {tols}{label}, not the settings' sweep "
+            f"{list(ctx['sweep'])}"
+        )
+    if success and any(k is None for t, k in settled if t >= ctx["tol"]):
+        raise ValueError(
+            f"{where} has 'settled' = {settled!r:.80}{label}: a success settled within every "
+            "tolerance of the sweep above its own"
+        )
+    choice = r["choice"]
+    if r["controller"] == DEPLOYED:
+        if choice not in DEPLOYED_PARTS:
+            raise ValueError(
+                f"{where} has 'choice' = {choice!r:.40}{label}: the deployed controller deploys "
+                f"one of {', '.join(DEPLOYED_PARTS)}"
+            )
+        parts = tuple(f"{c}." for c in DEPLOYED_PARTS)
+        if not all(k.startswith(parts) for k in r["params"]):
+            raise ValueError(
+                f"{where} has 'params' = {r['params']!r:.80}{label}: the deployed controller's "
+                f"parameters are its parts', named {', '.join(p + '<name>' for p in parts)}"
+            )
+    elif choice is not None:
+        raise ValueError(
+            f"{where} has 'choice' = {choice!r:.40}{label}: only the deployed controller "
+            f"({DEPLOYED}) chooses, every other run has None"
+        )
 
 
 def _check_payload(payload: object, path: str) -> None:
@@ -335,7 +543,7 @@ def _check_payload(payload: object, path: str) -> None:
         raise ValueError(
             f"{path}: 'budgets' must be increasing positive step counts, got {budgets}"
         )
-    for key, valid in (("plants", PLANTS), ("controllers", KNOWN_CONTROLLERS)):
+    for key, valid in (("plants", PLANTS), ("controllers", BENCHMARK_CONTROLLERS)):
         if not _names(payload[key], valid):
             raise ValueError(
                 f"{path}: {key!r} must name some of {', '.join(valid)}, each once, got "
@@ -356,7 +564,7 @@ def _check_payload(payload: object, path: str) -> None:
                 f"an integer >= 0}}, got {cond!r:.80}"
             )
     _check_tuning(payload, path)
-    for key in OPTIONAL_KEYS[1:]:
+    for key in _TIME_KEYS:
         if key in payload:
             v = payload[key]
             if not _is_number(v) or not (v != v or (math.isfinite(v) and v >= 0)):
@@ -368,7 +576,7 @@ def _check_payload(payload: object, path: str) -> None:
     ctx = {
         "plants": payload["plants"], "controllers": payload["controllers"],
         "conditions": list(payload["conditions"]), "steps": settings.loop.steps,
-        "n": settings.n, "tol": tol,
+        "n": settings.n, "tol": tol, "settle": settings.loop.settle, "sweep": settings.loop.sweep,
     }  # fmt: skip
     seen: dict = {}
     for i, r in enumerate(payload["results"]):
@@ -379,7 +587,89 @@ def _check_payload(payload: object, path: str) -> None:
                 "with each controller under each condition"
             )
         seen[key] = i
+    _check_external(payload, path)
+    _check_choices(payload, path)
     _check_table(payload, path)
+
+
+def _check_external(payload: dict, path: str) -> None:
+    """The optional ``external`` entry: other labs' tasks, their ids apart from the suite's."""
+    if "external" not in payload:
+        return
+    ext = payload["external"]
+    ok = (
+        isinstance(ext, dict)
+        and set(ext) == set(_EXTERNAL_KEYS)
+        and ext["family"] in EXTERNAL_FAMILIES
+        and _is_int(ext["tasks"]) and ext["tasks"] >= 1
+        and _is_int(ext["first_id"]) and ext["first_id"] >= 0
+        and _names(ext["conditions"], list(payload["conditions"]))
+    )  # fmt: skip
+    if not ok:
+        raise ValueError(
+            f"{path}: 'external' must be {{'family': one of {', '.join(EXTERNAL_FAMILIES)}, "
+            "'tasks': a count >= 1, 'first_id': an integer >= 0, 'conditions': some of the "
+            f"file's conditions}}, got {ext!r:.120}"
+        )
+    lo, hi = ext["first_id"], ext["first_id"] + ext["tasks"]
+    for i, r in enumerate(payload["results"]):
+        mine = r["family"] == ext["family"]
+        if mine and not (lo <= r["task"] < hi and r["condition"] in ext["conditions"]):
+            raise ValueError(
+                f"{path}: run {i}{_run_label(r)} is of the family {ext['family']!r}, whose "
+                f"tasks are {lo}..{hi - 1} under {', '.join(ext['conditions'])}"
+            )
+        if not mine and r["task"] >= lo:
+            raise ValueError(
+                f"{path}: run {i}{_run_label(r)} has the id {r['task']}, at or above the first id "
+                f"of the {ext['family']!r} tasks ({lo}): their ids must not clash"
+            )
+
+
+def _check_choices(payload: dict, path: str) -> None:
+    """The optional ``choices`` entry: the deployed controller's choice on each of its tasks."""
+    if "choices" not in payload:
+        return
+    choices = payload["choices"]
+    if (
+        DEPLOYED not in payload["controllers"]
+        or not isinstance(choices, dict)
+        or not set(choices) <= set(payload["plants"])
+    ):
+        raise ValueError(
+            f"{path}: 'choices' must map the file's plants to the deployed controller's "
+            f"choices, and the file must run it ({DEPLOYED})"
+        )
+    made: dict = {}
+    for p, rows in choices.items():
+        for k, row in enumerate(rows if isinstance(rows, list) else [None]):
+            ok = (
+                isinstance(row, dict)
+                and set(row) == set(_CHOICE_KEYS)
+                and _is_int(row["task"]) and row["task"] >= 0
+                and row["choice"] in DEPLOYED_PARTS
+                and row["reason"] in PREDICTION_REASONS
+                and _is_finite(row["time_s"]) and row["time_s"] >= 0
+            )  # fmt: skip
+            if not ok:
+                raise ValueError(
+                    f"{path}: 'choices' {p!r} row {k} must be {{'task': an id, 'choice': one of "
+                    f"{', '.join(DEPLOYED_PARTS)}, 'reason': one of {', '.join(PREDICTION_REASONS)}, "
+                    f"'time_s': seconds >= 0}}, got {row!r:.120}"
+                )
+            if (p, row["task"]) in made:
+                raise ValueError(f"{path}: 'choices' {p!r} gives task {row['task']} twice")
+            made[p, row["task"]] = row["choice"]
+    for i, r in enumerate(payload["results"]):
+        if r["controller"] != DEPLOYED:
+            continue
+        key = (r["plant"], r["task"])
+        if made.get(key) != r["choice"]:
+            what = f"the choice {made[key]!r}" if key in made else "no choice"
+            raise ValueError(
+                f"{path}: run {i}{_run_label(r)} deployed {r['choice']!r}, but 'choices' gives "
+                f"{what} for its task"
+            )
 
 
 def _check_tuning(payload: dict, path: str) -> None:
@@ -518,6 +808,18 @@ def load_results(path: str) -> dict:
     the file, a success within the tolerance and never blocked, no run twice; and
     one table row per group of runs, counting them.
 
+    Runs stored before the arrival rule lack :data:`LATER_FIELDS`; a run has all of
+    them or none. Where they are, they are checked against the run and the
+    settings: ``arrived_at`` is ``steps - settle + 1`` for a success and None
+    otherwise, ``hover_share`` is in [0, 1] (not None for a success), ``settled``
+    pairs the settings' ``sweep`` tolerances, in order, with steps within the run
+    (every tolerance above the run's own settled, for a success), and ``choice``
+    names a part of the deployed controller for its runs and is None for every
+    other. The optional ``external`` entry (other labs' tasks: their family,
+    count, first id and conditions) must match the runs of that family, whose ids
+    no other run reaches; the optional ``choices`` entry (the deployed controller's
+    choice on each task) must agree with its runs.
+
     Raises
     ------
     ValueError
@@ -530,15 +832,34 @@ def load_results(path: str) -> dict:
 
 
 def same_result(a: dict, b: dict, rtol: float = 1e-6, atol: float = 1e-9) -> bool:
-    """Whether two results agree on every deterministic field."""
+    """Whether two results agree on every deterministic field (:data:`DETERMINISTIC_FIELDS`).
+
+    Numbers agree to ``rtol`` and ``atol``, everything else exactly. A field of
+    :data:`LATER_FIELDS` is compared only when both runs have it: a run stored before
+    the arrival rule agrees with its re-run on the fields it has, and two runs of the
+    rule's time are compared on all of them.
+    """
     for k in DETERMINISTIC_FIELDS:
-        x, y = a[k], b[k]
-        if isinstance(x, float) or isinstance(y, float):
-            if not np.isclose(x, y, rtol=rtol, atol=atol):
-                return False
-        elif x != y:
+        if k in LATER_FIELDS and (k not in a or k not in b):
+            continue
+        if not _same_value(a[k], b[k], rtol, atol):
             return False
     return True
+
+
+def _same_value(x: object, y: object, rtol: float, atol: float) -> bool:
+    if isinstance(x, (list, tuple)) or isinstance(y, (list, tuple)):
+        return (
+            isinstance(x, (list, tuple))
+            and isinstance(y, (list, tuple))
+            and len(x) == len(y)
+            and all(_same_value(u, v, rtol, atol) for u, v in zip(x, y))
+        )
+    if x is None or y is None:
+        return x is None and y is None
+    if isinstance(x, float) or isinstance(y, float):
+        return bool(np.isclose(x, y, rtol=rtol, atol=atol))
+    return x == y
 
 
 def select(results: Iterable[dict], **where) -> list[dict]:
@@ -699,14 +1020,16 @@ def headline(
     return Table(rows, header, "ll" + "r" * (len(budgets) + 2))
 
 
-def budget_curve(results: Sequence[dict], budgets: Sequence[int]) -> dict:
-    """Success within each budget, with 95 % Wilson bands: ``{"budget", "rate", "lo", "hi", "n"}`` arrays."""
+def budget_curve(results: Sequence[dict], budgets: Sequence[int], tol: float | None = None) -> dict:
+    """Success within each budget, with 95 % Wilson bands: ``{"budget", "rate", "lo", "hi", "n"}`` arrays.
+
+    ``tol``: a tolerance of the runs' sweep to judge them by (:func:`success_at`)."""
     n = len(results)
     if n == 0:
         raise ValueError("budget_curve needs at least one run")
     rate, lo, hi = [], [], []
     for b in budgets:
-        k = sum(success_at(r, b) for r in results)
+        k = sum(success_at(r, b, tol) for r in results)
         a, z = wilson_interval(k, n)
         rate.append(k / n)
         lo.append(a)

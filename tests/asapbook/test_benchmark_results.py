@@ -525,7 +525,9 @@ def test_same_result_compares_every_deterministic_field_and_nothing_else():
         "blocked": True,
         "unsettled": 3,
     }
-    assert set(changes) == set(B.DETERMINISTIC_FIELDS)
+    # the fields of the arrival rule are compared where both runs have them
+    # (tests/asapbook/test_benchmark_declared.py)
+    assert set(changes) == set(B.DETERMINISTIC_FIELDS) - set(B.LATER_FIELDS)
     for k, v in changes.items():
         assert not B.same_result(a, dict(a, **{k: v})), k
 
