@@ -98,6 +98,8 @@ sphinx:
       sequence: ":emphasis:`sequence`"
       sequences: ":emphasis:`sequences`"
       callable: ":emphasis:`callable`"
+      mapping: ":emphasis:`mapping`"
+      iterable: ":emphasis:`iterable`"
     # NumPy, SciPy and matplotlib are not documented in the book, and it is read offline (no
     # intersphinx): their names in signatures and types are not links
     nitpick_ignore_regex:
