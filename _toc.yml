@@ -50,6 +50,7 @@ parts:
           - file: book/api/plants
           - file: book/api/loop
           - file: book/api/analysis
+          - file: book/api/space
           - file: book/api/plots
           - file: book/api/bookcode
           - file: book/api/benchmark

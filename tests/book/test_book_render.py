@@ -325,6 +325,7 @@ API_MODULES = (
     "asapbook.experiments.mujoco_validation",
     "asap.validity",
     "asap.grasp",
+    "asap.space",
     "asapbook.stats",
 )
 

@@ -1,0 +1,37 @@
+"""A rod in space: a constant 3-D ASAP model and its Jacobians.
+
+The 3-D counterpart of eqs. (1)-(3), (9) and (12) of the paper, with the
+linearised similarity ``s I + [omega]_x`` per triad (:mod:`asap.space.model`
+states the equations and what the model gives up). Not imported by
+``import asap``: ``from asap.space import ASAPModel3D``.
+"""
+
+from .jacobian import (
+    MAX_CONDITION_3D,
+    gripper_jacobian_3d,
+    gripper_poses_jacobian_3d,
+    servo_jacobian_3d,
+)
+from .model import (
+    RANK_TOL,
+    ASAPModel3D,
+    asap_energy_3d,
+    asap_matrix_3d,
+    similarity_basis_3d,
+    skew,
+    triad_fit_3d,
+)
+
+__all__ = [
+    "MAX_CONDITION_3D",
+    "RANK_TOL",
+    "ASAPModel3D",
+    "asap_energy_3d",
+    "asap_matrix_3d",
+    "gripper_jacobian_3d",
+    "gripper_poses_jacobian_3d",
+    "servo_jacobian_3d",
+    "similarity_basis_3d",
+    "skew",
+    "triad_fit_3d",
+]

@@ -1,0 +1,420 @@
+r"""A constant ASAP model of a rod in space: the 3-D counterpart of eqs. (1)-(3).
+
+The rest shape is ``n`` points ``c_i`` in R^3 (an ``(n, 3)`` array), grouped in
+the chained triads ``T_k = {k, k+1, k+2}`` of the planar model (mod n for a
+ring). Coordinates are stacked ``q = [x1, y1, z1, x2, ...]``; lengths are in
+metres.
+
+**The energy.** In the plane, eq. (1) fits each deformed triad with the similarity
+``H_k = [[a, -b], [b, a]] = a I + b S``, which is linear in ``(a, b)`` and is a
+similarity for every ``(a, b)``; eliminating ``(a, b)`` by least squares
+leaves a quadratic form in ``q``, hence the constant matrix A. In space a
+similarity ``s R`` is not linear in its parameters (the paper, after eq. (2):
+"this compact 2D formulation cannot be directly extended to 3D"). Here each
+triad is fitted instead with the *linearised* similarity
+
+.. math::
+
+    M_k = s_k I + [\omega_k]_\times, \qquad
+    E_k = \tfrac12 \sum_{i \in T_k} \| (q_i - q_{0k}) - M_k (c_i - c_{0k}) \|^2,
+
+four parameters: the scale ``s_k`` and a rotation vector ``omega_k`` [rad],
+first order in the rotation. With ``p_i = c_i - c_{0k}`` the residual is
+``Q - G_k theta_k``, ``Q`` the centred current triad (9 numbers),
+``theta_k = (s_k, omega_k)`` and ``G_k`` the 9 x 4 matrix with rows
+``[p_i, -[p_i]_x]``. Its columns are centred, so eliminating ``theta_k`` by
+least squares (``theta_k = G_k^+ Q``) gives
+
+.. math::
+
+    E_k = \tfrac12 q^\top (P - \Pi_k) q, \qquad
+    A = \sum_k A_k, \quad A_k = \Pi_k - P, \qquad E_a = -\tfrac12 q^\top A q,
+
+where ``P = (I_3 - 11^T/3) (x) I_3`` centres the triad and ``Pi_k = G_k G_k^+``
+is the orthogonal projector onto the range of ``G_k``: the first-order
+similarities of the rest triad. ``-A_k`` is an orthogonal projector of rank
+``6 - rank G_k``; A is constant, sparse, symmetric and negative semidefinite.
+
+* **Planar reduction.** For a rest shape with ``z = 0``, ``omega = (0, 0, b)``
+  makes ``M_k`` restricted to the plane ``[[s, -b], [b, s]]``, the planar
+  similarity, and ``(omega_x, omega_y)`` only tilt the triad out of the
+  plane. So A decouples into an in-plane block, equal to the planar A of
+  eq. (3) (:class:`asap.ASAPModel`) exactly, and an out-of-plane block.
+* **Collinear triads.** For a straight triad ``p_i = t_i e`` the rotation
+  about its own axis moves no node: ``G_k`` has rank 3, the pseudo-inverse
+  is used (singular values below ``RANK_TOL`` times the largest are dropped),
+  and the fit is ``q_i - q_0 = t_i w`` for any vector ``w``: the triad keeps
+  three residuals (its middle node's deviation from the line, in all three
+  directions). A straight rod's A is the planar one taken coordinate by
+  coordinate (``A_1 (x) I_3``), and here the linearised fit loses nothing:
+  a rotated straight triad is again ``t_i w``, fitted exactly.
+
+**What the model gives up.**
+
+* **Finite rotations of a curved triad.** ``M_k`` is a similarity only to
+  first order. A non-collinear triad rotated by a finite angle ``phi`` about
+  a unit axis ``u`` is ``R p_i = cos(phi) p_i + sin(phi) u x p_i +
+  (1 - cos(phi)) (u . p_i) u``; the first two terms are fitted exactly, the
+  third only in part: the residual is ``(1 - cos(phi))`` times the part of
+  the field ``p_i -> (u_t . p_i) u_t`` (``u_t`` the part of ``u`` in the
+  triad's plane) outside the range of ``G_k``, so the triad pays
+  ``E_k = 1/2 (1 - cos(phi))^2 |(I - Pi_k) f_u|^2 <= 1/2 (1 - cos(phi))^2 |p|^2``
+  (``|p|^2 = sum_i |p_i|^2``): a residual O(phi^2), an energy O(phi^4),
+  zero for a rotation about the triad's normal (the planar case) and for a
+  collinear triad. It matters where a triad turns far out of its rest plane.
+* **Folding about a chord: curved rods are not pinned.** This is the larger
+  loss, and it is not the linearisation's: the chained-triad energy itself
+  (ASAP or ARAP, linearised or not) has no stiffness against rotating the
+  nodes ``j+2, j+3, ...`` rigidly about the line through ``c_j, c_{j+1}``:
+  every triad is then moved rigidly. Wherever the triad ``{j, j+1, j+2}`` is
+  not collinear this is a zero-energy motion (a hinge), so a curved open rod
+  of n nodes has ``n - 3`` of them besides its 7 similarities
+  (``3n - 2(n - 2) = n + 4`` zero-energy motions), a ring ``n - 6`` or more.
+  In the plane the same hinge is a reflection, which no continuous motion
+  reaches. The triads see curvature and edge lengths, not the twist of
+  consecutive triad planes. A planar curved rod's out-of-plane block of A is
+  therefore zero: its motion out of the plane is not determined, and
+  :func:`asap.space.servo_jacobian_3d` refuses it. Straight rest shapes
+  (collinear triads) have no hinge and are fully supported.
+
+Bad input raises ``ValueError`` with a sentence, as in the planar package.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from .._checks import as_flag, as_real_array, frozen, keeps_read_only
+from ..geometry import triads
+
+__all__ = [
+    "RANK_TOL",
+    "ASAPModel3D",
+    "asap_energy_3d",
+    "asap_matrix_3d",
+    "similarity_basis_3d",
+    "skew",
+    "triad_fit_3d",
+]
+
+#: Singular values of a triad's fit matrix G_k below RANK_TOL times its largest are
+#: dropped (the triad is taken as collinear: its rotation about its own axis is not fitted).
+RANK_TOL = 1e-9
+
+
+def skew(v: ArrayLike) -> NDArray[np.float64]:
+    """The cross-product matrix ``[v]_x`` with ``[v]_x p = v x p``.
+
+    Parameters
+    ----------
+    v : array_like
+        A 3-vector.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(3, 3)`` skew-symmetric matrix.
+    """
+    x, y, z = _as_vector3(v, "v")
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _skew_many(p: np.ndarray) -> np.ndarray:
+    """``[p]_x`` for an array of 3-vectors ``(..., 3)`` -> ``(..., 3, 3)``."""
+    out = np.zeros((*p.shape, 3))
+    out[..., 0, 1], out[..., 0, 2] = -p[..., 2], p[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = p[..., 2], -p[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -p[..., 1], p[..., 0]
+    return out
+
+
+def _as_vector3(v: object, name: str) -> np.ndarray:
+    a = as_real_array(v, name, "coordinates")
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a finite 3-vector [x, y, z], got {np.shape(v)} {v!r}")
+    return a
+
+
+def _as_points3(x: object, name: str, n: int | None = None, min_nodes: int = 1) -> np.ndarray:
+    """``x`` as a finite float ``(k, 3)`` array (a copy) or a ValueError naming ``name``.
+
+    A flat stacking ``[x1, y1, z1, x2, ...]`` is accepted; an ``(k, 2)`` array is
+    refused with a pointer to the planar :class:`asap.ASAPModel`.
+    """
+    if x is None:
+        raise ValueError(f"{name} is missing: give an array of 3D points")
+    a = as_real_array(x, name, "3D points")
+    if (a.ndim == 2 and a.shape[1] == 2) or (a.ndim == 1 and a.size % 3 and a.size % 2 == 0):
+        raise ValueError(
+            f"{name} has shape {a.shape}: planar points [x, y]. A rod in the plane is "
+            "asap.ASAPModel's; asap.space takes points [x, y, z] (add a column of zeros "
+            "to embed a planar rod in space)"
+        )
+    if a.ndim == 1 and a.size % 3 == 0 and a.size > 0:
+        a = a.reshape(-1, 3)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(
+            f"{name} must have shape (k, 3) (one row [x, y, z] per node) or be a flat "
+            f"stacking [x1, y1, z1, x2, ...]; got shape {np.shape(x)}"
+        )
+    if n is not None and a.shape[0] != n:
+        raise ValueError(f"{name} must hold {n} points, got {a.shape[0]}")
+    if a.shape[0] < min_nodes:
+        raise ValueError(f"{name} needs at least {min_nodes} nodes, got {a.shape[0]}")
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"{name} contains a NaN or infinite value (row {bad[0]}, column {bad[1]})")
+    return a
+
+
+def _as_rest3(rest: object, closed: bool = False) -> np.ndarray:
+    """A rest shape in space: finite ``(n, 3)``, n >= 3, consecutive nodes distinct (a copy)."""
+    closed = as_flag(closed, "closed")
+    c = _as_points3(rest, "rest shape", min_nodes=3)
+    seg = np.diff(c, axis=0, append=c[:1]) if closed else np.diff(c, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    zero = np.flatnonzero(lengths <= 1e-12 * float(lengths.max()))
+    if zero.size:
+        i = int(zero[0])
+        raise ValueError(
+            f"rest nodes {i} and {(i + 1) % len(c)} are at the same place (a zero-length "
+            "segment); consecutive rest nodes must be distinct, otherwise the triad has no "
+            "shape to preserve"
+        )
+    return c
+
+
+def _fit_matrices(c: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """``G_k`` ``(m, 9, 4)``: rows ``[p_i, -[p_i]_x]`` of each triad's centred rest nodes."""
+    p = c[tri] - c[tri].mean(axis=1, keepdims=True)  # (m, 3, 3)
+    G = np.concatenate([p[..., None], -_skew_many(p)], axis=3)  # (m, 3, 3, 4)
+    return G.reshape(len(tri), 9, 4)
+
+
+def _range_projectors(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``Pi_k = G_k G_k^+`` ``(m, 9, 9)`` (pseudo-inverse, RANK_TOL) and the ranks."""
+    U, sv, _ = np.linalg.svd(G, full_matrices=False)  # U (m, 9, 4)
+    keep = sv > RANK_TOL * sv[:, :1]
+    U = U * keep[:, None, :]
+    return np.einsum("mia,mja->mij", U, U), keep.sum(axis=1)
+
+
+_P = np.kron(np.eye(3) - 1.0 / 3.0, np.eye(3))
+
+
+def _triad_blocks(c: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    tri = triads(len(c), closed)
+    Pi, rank = _range_projectors(_fit_matrices(c, tri))
+    return tri, Pi - _P[None], rank
+
+
+def _assemble(n: int, tri: np.ndarray, blocks: np.ndarray) -> sp.csr_matrix:
+    d = (3 * tri[:, :, None] + np.arange(3)).reshape(len(tri), 9)
+    rows = np.repeat(d, 9, axis=1).ravel()
+    cols = np.tile(d, (1, 9)).ravel()
+    A = sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(3 * n, 3 * n)).tocsr()
+    A.sum_duplicates()
+    return A
+
+
+def asap_matrix_3d(rest: ArrayLike, closed: bool = False) -> sp.csr_matrix:
+    """The constant 3-D ASAP matrix A3: the 3-D counterpart of eq. (3), sparse ``(3n, 3n)``.
+
+    ``A3 = sum_k (Pi_k - P)`` over the triads, ``Pi_k`` the projector onto the
+    first-order similarities ``s p_i + omega x p_i`` of the rest triad and ``P``
+    the centring projector (see :mod:`asap.space.model`). For a rest shape in
+    the plane ``z = 0`` its ``(x, y)`` block is the planar A of eq. (3).
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 3)`` rest shape [m] (n >= 3, consecutive nodes distinct).
+    closed : bool, optional
+        A closed ring (the triads wrap, m = n).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        Symmetric negative semidefinite ``(3n, 3n)``, stacking ``[x1, y1, z1, ...]``.
+    """
+    c = _as_rest3(rest, closed)
+    tri, blocks, _ = _triad_blocks(c, as_flag(closed, "closed"))
+    return _assemble(len(c), tri, blocks)
+
+
+def triad_fit_3d(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDArray[np.float64]:
+    """The least-squares linearised similarity ``(s_k, omega_k)`` of each triad (eq. (1) in 3-D).
+
+    ``theta_k = G_k^+ Q_k`` (pseudo-inverse: for a collinear triad the rotation
+    about its own axis is set to zero).
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 3)`` current shape [m].
+    rest : array_like
+        ``(n, 3)`` rest shape [m].
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(m, 4)``: the scale s_k (no unit) and the rotation vector omega_k [rad].
+    """
+    c = _as_rest3(rest, closed)
+    x = _as_points3(q, "shape q", n=len(c))
+    tri = triads(len(c), closed)
+    G = _fit_matrices(c, tri)
+    Q = (x[tri] - x[tri].mean(axis=1, keepdims=True)).reshape(len(tri), 9)
+    return np.einsum("mai,mi->ma", np.linalg.pinv(G, rcond=RANK_TOL), Q)
+
+
+def asap_energy_3d(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> float:
+    """The 3-D ASAP energy (eq. (1) with ``H_k = s_k I + [omega_k]_x``), triad by triad.
+
+    Fits each triad with :func:`triad_fit_3d` and sums the squared residuals;
+    it does not use A, so it checks ``E_a = -1/2 q^T A3 q`` independently.
+
+    Parameters
+    ----------
+    q : array_like
+        ``(n, 3)`` current shape [m].
+    rest : array_like
+        ``(n, 3)`` rest shape [m].
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    float
+        The energy [m^2].
+    """
+    c = _as_rest3(rest, closed)
+    x = _as_points3(q, "shape q", n=len(c))
+    theta = triad_fit_3d(x, c, closed)
+    tri = triads(len(c), closed)
+    p = c[tri] - c[tri].mean(axis=1, keepdims=True)
+    Q = x[tri] - x[tri].mean(axis=1, keepdims=True)
+    fit = theta[:, None, :1] * p + np.cross(theta[:, None, 1:], p)
+    return 0.5 * float(np.sum((Q - fit) ** 2))
+
+
+def _similarity_basis(c: np.ndarray) -> np.ndarray:
+    n = len(c)
+    cols = [np.tile(e, n) for e in np.eye(3)] + [c.ravel()]
+    cols += [np.cross(e, c).ravel() for e in np.eye(3)]
+    return np.stack(cols, axis=1)
+
+
+def similarity_basis_3d(rest: ArrayLike, closed: bool = False) -> NDArray[np.float64]:
+    """The seven first-order similarity motions of the rest shape, ``(3n, 7)``.
+
+    Columns: translations along x, y, z, the rest shape itself (uniform scaling
+    about the origin) and ``e_a x c`` (rotations about the axes through the
+    origin). A3 annihilates them; the 3-D counterpart of
+    :func:`asap.null_space_basis`. They span A3's null space only for a
+    straight rod (where the rotation about the rod's own axis is zero, rank 6):
+    a curved rod has ``n - 3`` more zero-energy hinge motions
+    (:mod:`asap.space.model`).
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 3)`` rest shape [m].
+    closed : bool, optional
+        A closed ring.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(3n, 7)`` in the stacking ``[x1, y1, z1, ...]``.
+    """
+    return _similarity_basis(_as_rest3(rest, closed))
+
+
+@keeps_read_only
+class ASAPModel3D:
+    """The offline ASAP model of a rod in space: the constant matrix A3 (3-D eq. (3)).
+
+    The 3-D counterpart of :class:`asap.ASAPModel`, built once from the rest
+    shape. Each triad is fitted with the linearised similarity
+    ``s I + [omega]_x``, so ``E_a = -1/2 q^T A3 q`` with a constant A3
+    (:mod:`asap.space.model`: equations, and what the model gives up, notably
+    the zero-energy folding of curved rods about their chords).
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 3)`` rest shape ``c`` [m] (n >= 3, consecutive nodes distinct).
+        A planar ``(n, 2)`` shape is refused: that is :class:`asap.ASAPModel`'s.
+    closed : bool, optional
+        A closed ring (triads wrap around, m = n).
+
+    Attributes
+    ----------
+    rest : numpy.ndarray
+        The rest shape (a read-only copy).
+    closed : bool
+    n : int
+        Number of nodes.
+    A : scipy.sparse.csr_matrix
+        ``(3n, 3n)`` matrix, stacking ``[x1, y1, z1, ...]``.
+    triad_ranks : numpy.ndarray
+        ``rank G_k`` of each triad: 4, or 3 for a collinear triad.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from asap.space import ASAPModel3D, servo_jacobian_3d
+    >>> rest = np.c_[np.linspace(0.0, 1.0, 5), np.zeros(5), np.zeros(5)]
+    >>> J = servo_jacobian_3d(ASAPModel3D(rest), gripped=[0, 4], servoed=[2])
+    >>> J.round(3)[:, :3]
+    array([[0.5, 0. , 0. ],
+           [0. , 0.5, 0. ],
+           [0. , 0. , 0.5]])
+    """
+
+    def __init__(self, rest: ArrayLike, closed: bool = False) -> None:
+        closed = as_flag(closed, "closed")
+        c = frozen(_as_rest3(rest, closed))
+        self._rest, self._closed = c, closed
+        tri, blocks, rank = _triad_blocks(c, closed)
+        self._A = _assemble(len(c), tri, blocks)
+        for arr in (self._A.data, self._A.indices, self._A.indptr):
+            frozen(arr)
+        self._ranks = frozen(rank.astype(int))
+
+    @property
+    def rest(self) -> NDArray[np.float64]:
+        return self._rest
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def n(self) -> int:
+        return len(self._rest)
+
+    @property
+    def A(self) -> sp.csr_matrix:
+        return self._A
+
+    @property
+    def triad_ranks(self) -> NDArray[np.int_]:
+        return self._ranks
+
+    def energy(self, q: ArrayLike) -> float:
+        """The 3-D ASAP energy at ``q``, triad by triad (:func:`asap_energy_3d`) [m^2]."""
+        return asap_energy_3d(q, self._rest, self._closed)
+
+    def forces(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Nodal forces ``f_a = A3 q`` (the 3-D eq. (4)), ``(n, 3)``."""
+        x = _as_points3(q, "shape q", n=self.n)
+        return (self._A @ x.ravel()).reshape(-1, 3)
+
+    def __repr__(self) -> str:
+        return f"ASAPModel3D(n={self.n}, closed={self._closed})"
