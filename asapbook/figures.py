@@ -126,7 +126,7 @@ BOOK_STYLE = {
     "figure.titlesize": 10.5,
 }
 
-#: an axis label names its unit in square brackets, ``[m]``, ``[rad/s]``, ``[%]`` (``[–]``: none)
+# an axis label names its unit in square brackets, ``[m]``, ``[rad/s]``, ``[%]`` (``[–]``: none)
 _UNIT = re.compile(r"\[[^\[\]]+\]")
 
 

@@ -476,8 +476,9 @@ def paired_noninferiority(
     .. math::
 
        \tilde p_{01} = \frac{\sqrt{B^2 - 4AC} - B}{2A},\quad A = 2n,\quad
-       B = -b_{10} - b_{01} + (2n - b_{10} + b_{01})\,\delta_0,\quad
-       C = -b_{01}\,\delta_0 (1 - \delta_0).
+       C = -b_{01}\,\delta_0 (1 - \delta_0),
+
+       B = -b_{10} - b_{01} + (2n - b_{10} + b_{01})\,\delta_0.
 
     The p-value is :math:`1 - \Phi(Z(-m))`, and ``a`` is declared non-inferior when it is
     below ``alpha``. The matching confidence bound is the lower end of Tango's score
