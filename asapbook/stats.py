@@ -145,9 +145,15 @@ def mcnemar(a: Sequence[bool], b: Sequence[bool]) -> dict:
     -------
     dict
         ``b10``, ``b01``, ``n`` (tasks), ``p`` (two-sided p-value).
+
+    Raises
+    ------
+    ValueError
+        If ``a`` and ``b`` are not paired, or hold anything but success indicators
+        (True/False, or the integers 0 and 1).
     """
-    x = np.asarray(a, dtype=bool)
-    y = np.asarray(b, dtype=bool)
+    x = _indicators(a, "a")
+    y = _indicators(b, "b")
     if x.shape != y.shape or x.ndim != 1:
         raise ValueError(
             f"a and b must be paired: one outcome per task each, got {x.shape} and {y.shape}"
@@ -188,7 +194,8 @@ def paired_difference_interval(
     Raises
     ------
     ValueError
-        If ``a`` and ``b`` are not paired or empty.
+        If ``a`` and ``b`` are not paired or empty, or hold anything but success
+        indicators (True/False, or the integers 0 and 1).
 
     Examples
     --------
@@ -196,8 +203,8 @@ def paired_difference_interval(
     >>> round(d, 2), round(lo, 3), round(hi, 3)
     (0.3, 0.011, 0.528)
     """
-    x = np.asarray(a, dtype=bool)
-    y = np.asarray(b, dtype=bool)
+    x = _indicators(a, "a")
+    y = _indicators(b, "b")
     if x.shape != y.shape or x.ndim != 1 or x.size == 0:
         raise ValueError(
             f"a and b must be paired: one outcome per task each, got {x.shape} and {y.shape}"

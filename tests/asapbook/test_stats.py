@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from asapbook import stats
 from asapbook.stats import bootstrap_median, holm, mcnemar, wilson_interval
 
 
@@ -118,3 +119,17 @@ def test_above_is_the_binomial_tail():
     for bad in [(11, 10, 0.5), (5, 0, 0.5), (5, 10, 1.0), (2.5, 10, 0.5)]:
         with pytest.raises(ValueError):
             above(*bad)
+
+
+@pytest.mark.parametrize("fn", [stats.mcnemar, stats.paired_difference_interval])
+@pytest.mark.parametrize("bad", [[0.5, 1.0], ["False", "True"], [2, 0], [None, True]])
+def test_the_paired_tests_take_only_success_indicators(fn, bad):
+    # np.asarray(..., dtype=bool) would read 0.5, 2 and "False" as successes
+    with pytest.raises(ValueError, match="success indicators"):
+        fn(bad, [True, False])
+
+
+@pytest.mark.parametrize("fn", [stats.mcnemar, stats.paired_difference_interval])
+def test_the_paired_tests_take_booleans_and_zeros_and_ones_alike(fn):
+    a, b = [True, True, False, True], [False, True, False, False]
+    assert fn(a, b) == fn([1, 1, 0, 1], np.array([0, 1, 0, 0]))
