@@ -66,22 +66,26 @@ def as_array(x: object, name: str) -> NDArray[np.float64]:
 
 
 def as_points(
-    x: object, name: str, n: int | None = None, min_nodes: int = 1
+    x: object, name: str, n: int | None = None, min_nodes: int = 1, *, dim: int = 2
 ) -> NDArray[np.float64]:
-    """Return ``x`` as a finite float ``(k, 2)`` array (a copy) or raise ValueError.
+    """Return ``x`` as a finite float ``(k, dim)`` array (a copy) or raise ValueError.
 
-    A flat array of even length ``2k`` (the paper's stacking
-    ``[x1, y1, x2, y2, ...]``) is accepted and reshaped.
+    A flat array of length ``dim k`` (the paper's stacking
+    ``[x1, y1, x2, y2, ...]``, or ``[x1, y1, z1, x2, ...]`` in space) is accepted and
+    reshaped.
     """
+    axes = "xyz"[:dim]
     if x is None:
-        raise ValueError(f"{name} is missing: give an array of 2D points")
-    a = _plain_array(x, name, "2D points")
-    if a.ndim == 1 and a.size % 2 == 0 and a.size > 0:
-        a = a.reshape(-1, 2)
-    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"{name} is missing: give an array of {dim}D points")
+    a = _plain_array(x, name, f"{dim}D points")
+    if a.ndim == 1 and a.size % dim == 0 and a.size > 0:
+        a = a.reshape(-1, dim)
+    if a.ndim != 2 or a.shape[1] != dim:
+        first = ", ".join(f"{c}1" for c in axes)
+        stacking = f"{first}, x2, y2, ..." if dim == 2 else f"{first}, x2, ..."
         raise ValueError(
-            f"{name} must have shape (k, 2) (one row [x, y] per node) or be a flat "
-            f"stacking [x1, y1, x2, y2, ...]; got shape {np.shape(x)}"
+            f"{name} must have shape (k, {dim}) (one row [{', '.join(axes)}] per node) or "
+            f"be a flat stacking [{stacking}]; got shape {np.shape(x)}"
         )
     if n is not None and a.shape[0] != n:
         raise ValueError(f"{name} must hold {n} points, got {a.shape[0]}")

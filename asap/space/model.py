@@ -86,7 +86,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .._checks import as_flag, as_real_array, frozen, keeps_read_only
+from .._checks import as_flag, as_points, as_real_array, frozen, keeps_read_only
 from ..geometry import triads
 
 __all__ = [
@@ -152,21 +152,7 @@ def _as_points3(x: object, name: str, n: int | None = None, min_nodes: int = 1) 
             "asap.ASAPModel's; asap.space takes points [x, y, z] (add a column of zeros "
             "to embed a planar rod in space)"
         )
-    if a.ndim == 1 and a.size % 3 == 0 and a.size > 0:
-        a = a.reshape(-1, 3)
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(
-            f"{name} must have shape (k, 3) (one row [x, y, z] per node) or be a flat "
-            f"stacking [x1, y1, z1, x2, ...]; got shape {np.shape(x)}"
-        )
-    if n is not None and a.shape[0] != n:
-        raise ValueError(f"{name} must hold {n} points, got {a.shape[0]}")
-    if a.shape[0] < min_nodes:
-        raise ValueError(f"{name} needs at least {min_nodes} nodes, got {a.shape[0]}")
-    if not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"{name} contains a NaN or infinite value (row {bad[0]}, column {bad[1]})")
-    return a
+    return as_points(a, name, n, min_nodes, dim=3)
 
 
 def _as_rest3(rest: object, closed: bool = False) -> np.ndarray:
