@@ -120,7 +120,12 @@ def main(argv: list[str] | None = None) -> int:
             return _fail(f"the task of a stored run ({key[0]} {key[1]} task {key[2]}) is not saved")
         fresh = asdict(
             B.run_one(
-                tasks[key], stored["controller"], stored["condition"], settings, stored["params"]
+                tasks[key],
+                stored["controller"],
+                stored["condition"],
+                settings,
+                stored["params"],
+                steps=B.run_budget(payload, stored),
             )
         )
         if not B.same_result(stored, fresh):

@@ -9,10 +9,12 @@
 The default is the first benchmark: seven controllers, a success at the first step within 1 mm.
 ``--declared`` runs the second with the choices fixed before its runs in
 :mod:`asapbook.benchmark.declared`: the arrival rule (within 1 mm on ``SETTLE_STEPS`` consecutive
-steps) and the tolerance sweep (``DECLARED_SETTINGS``), the nine controllers of
-``CONTROLLERS_V2`` (the deployed one among them, tuned as its two parts are), the equal tuning
-grids ``EQUAL_GRIDS``, and Yu et al.'s 100 desired shapes on every rod beside the test suite
-(ids from ``EXTERNAL_FIRST_ID``, under ``EXTERNAL_CONDITIONS``). It writes to
+steps) and the tolerance sweep (``DECLARED_SETTINGS``), the controllers ``RUN_CONTROLLERS``
+(the deployed one among them, tuned as its two parts are, its runs its chosen part's) under
+``RUN_CONDITIONS``, the equal tuning grids ``EQUAL_GRIDS`` on ``TUNING_TASKS`` tuning tasks per
+rod, and Yu et al.'s 100 desired shapes on every rod beside the test suite (ids from
+``EXTERNAL_FIRST_ID``, with ``EXTERNAL_CONTROLLERS`` under ``EXTERNAL_CONDITIONS``, a budget of
+``EXTERNAL_STEPS``). It writes to
 ``data/benchmark-declared`` (``data/benchmark-declared-small`` for a smaller run), never over the
 first benchmark's files.
 
@@ -52,7 +54,10 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--tasks", type=int, default=200, help="test tasks per plant (default 200)")
     ap.add_argument(
-        "--tuning-tasks", type=int, default=20, help="tuning tasks per plant (default 20)"
+        "--tuning-tasks",
+        type=int,
+        default=None,
+        help="tuning tasks per plant (default 20; with --declared, its TUNING_TASKS)",
     )
     ap.add_argument(
         "--workers",
@@ -93,9 +98,11 @@ def main(argv=None) -> int:
         ap.error("--workers and --scheduler exclude each other: a cluster brings its own workers")
     if args.workers is not None and args.workers < 1:
         ap.error(f"--workers must be at least 1, got {args.workers}")
+    if args.tuning_tasks is None:
+        args.tuning_tasks = D.TUNING_TASKS if args.declared else 20
     full = args.tasks >= 200
     if args.declared:  # a smaller declared run never takes the full run's folder
-        full = full and args.tuning_tasks >= 20 and args.external_tasks is None
+        full = full and args.tuning_tasks >= D.TUNING_TASKS and args.external_tasks is None
     folder = "benchmark-declared" if args.declared else "benchmark"
     out = args.out or os.path.join(ROOT, "data", folder if full else f"{folder}-small")
     os.makedirs(out, exist_ok=True)
@@ -103,9 +110,10 @@ def main(argv=None) -> int:
         settings = D.DECLARED_SETTINGS
         tuning, test, payload = B.run_suite(
             args.tasks, args.tuning_tasks, args.workers, settings=settings,
-            scheduler=args.scheduler, controllers=D.CONTROLLERS_V2, grids=D.EQUAL_GRIDS,
-            external=True, external_conditions=D.EXTERNAL_CONDITIONS,
-            external_tasks=args.external_tasks,
+            scheduler=args.scheduler, controllers=D.RUN_CONTROLLERS, grids=D.EQUAL_GRIDS,
+            conditions=D.RUN_CONDITIONS, external=True,
+            external_conditions=D.EXTERNAL_CONDITIONS, external_tasks=args.external_tasks,
+            external_controllers=D.EXTERNAL_CONTROLLERS, external_steps=D.EXTERNAL_STEPS,
         )  # fmt: skip
     else:
         settings = B.SETTINGS

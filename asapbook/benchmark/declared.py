@@ -41,6 +41,30 @@ Tests
       clean and under noise, on each rod (exact McNemar).
 
     Every other comparison the chapter shows is secondary and labelled so.
+
+What is run (an amendment for cost, fixed before the run and argued from cost alone)
+    The whole of the above, made as first declared, needs about 33 000 core-seconds
+    (timed on samples), some 4.6 h on two cores: Yu et al.'s shapes are half of it
+    (nearly every run on them goes the full budget), and the arrival rule makes noisy
+    runs that hover go the full budget too. The run is cut to fit 45 minutes on two
+    cores, each cut leaving every primary test as declared:
+
+    * the controllers run are :data:`RUN_CONTROLLERS`: those of the primary tests and
+      both Broyden variants. ARAP at rest, online ARAP and diminishing rigidity are not
+      re-run (they are secondary; their rows stay in the first benchmark, scored at the
+      first crossing). Both Broyden variants then start from diminishing rigidity with
+      its default decay (``asapbook.benchmark.protocol.DEFAULTS["k"]``) instead of a
+      tuned one;
+    * the test conditions are :data:`RUN_CONDITIONS`, those of the primary tests (the
+      delay stays in the first benchmark);
+    * :data:`TUNING_TASKS` tuning tasks per rod instead of 20 (every controller still
+      gets the same number of tuning runs);
+    * Yu et al.'s shapes run with :data:`EXTERNAL_CONTROLLERS` under
+      :data:`EXTERNAL_CONDITIONS`, with a budget of :data:`EXTERNAL_STEPS` steps (their
+      runs are secondary);
+    * the deployed controller's runs are not made again: each is its chosen part's run
+      on the same task and condition, which it equals bit for bit (the loop, the seed and
+      the parameters are the same), relabelled (``run_suite``).
 """
 
 from __future__ import annotations
@@ -58,13 +82,18 @@ __all__ = [
     "DEPLOYED_PARTS",
     "EQUAL_GRIDS",
     "EXTERNAL_CONDITIONS",
+    "EXTERNAL_CONTROLLERS",
     "EXTERNAL_FIRST_ID",
+    "EXTERNAL_STEPS",
     "MARGIN",
     "PRIMARY",
     "PRIMARY_CONDITIONS",
+    "RUN_CONDITIONS",
+    "RUN_CONTROLLERS",
     "SETTLE_STEPS",
     "SWEEP",
     "TUNING_EVALUATIONS",
+    "TUNING_TASKS",
     "tuning_evaluations",
 ]
 
@@ -165,7 +194,24 @@ DECLARED_SETTINGS: Settings = replace(
 #: The id of the first of Yu et al.'s tasks on a rod (task ``k`` has id ``EXTERNAL_FIRST_ID + k``),
 #: above every id of the generated test suite, so that no two test tasks of a rod share one.
 EXTERNAL_FIRST_ID = 1000
-#: The sensing conditions Yu et al.'s tasks are run under: those of the primary tests. Nearly
-#: every run on them goes to the full step budget, and a third condition would add a third
-#: to the benchmark's longest part.
-EXTERNAL_CONDITIONS = PRIMARY_CONDITIONS
+
+# ---------------------------------------------------------------------------------------
+# What is run: the amendment for cost (see the module's docstring)
+# ---------------------------------------------------------------------------------------
+
+#: The controllers the declared benchmark runs: those of the primary tests and both Broyden
+#: variants, in the order of :data:`CONTROLLERS_V2`.
+RUN_CONTROLLERS = ("asap", "asap-adaptive", "broyden", "oracle", "broyden-safe", DEPLOYED)
+#: The sensing conditions of the test runs: those of the primary tests.
+RUN_CONDITIONS = PRIMARY_CONDITIONS
+#: Tuning tasks per rod (the first benchmark had 20).
+TUNING_TASKS = 10
+#: The controllers Yu et al.'s tasks are run with: the offline law, adaptive ASAP, the
+#: oracle and the deployed controller (which deploys one of the first two).
+EXTERNAL_CONTROLLERS = ("asap", "asap-adaptive", "oracle", DEPLOYED)
+#: The sensing condition Yu et al.'s tasks are run under (first declared: clean and noise;
+#: cut for cost).
+EXTERNAL_CONDITIONS = ("clean",)
+#: The step budget of the runs on Yu et al.'s tasks (the benchmark's first budget), which
+#: the deployed controller's prediction on them gets too.
+EXTERNAL_STEPS = 300

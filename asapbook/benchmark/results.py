@@ -55,6 +55,7 @@ __all__ = [
     "paired_tests",
     "pick_reruns",
     "results_payload",
+    "run_budget",
     "same_result",
     "select",
     "success_at",
@@ -336,6 +337,8 @@ OPTIONAL_KEYS = (
 _TIME_KEYS = ("wall_time_s", "tuning_time_s", "compute_time_s")
 #: The keys of the optional ``external`` entry (other labs' tasks) and of a row of ``choices``.
 _EXTERNAL_KEYS = ("family", "tasks", "first_id", "conditions")
+#: Keys an ``external`` entry may add: the controllers run on the tasks and their budget.
+_EXTERNAL_OPTIONAL = ("controllers", "steps")
 _CHOICE_KEYS = ("task", "choice", "reason", "time_s")
 
 #: The keys of a row of the headline table (:func:`summarise`), besides one
@@ -599,8 +602,10 @@ def _check_external(payload: dict, path: str) -> None:
     ext = payload["external"]
     ok = (
         isinstance(ext, dict)
-        and set(ext) == set(_EXTERNAL_KEYS)
+        and set(_EXTERNAL_KEYS) <= set(ext) <= set(_EXTERNAL_KEYS + _EXTERNAL_OPTIONAL)
         and ext["family"] in EXTERNAL_FAMILIES
+        and ("controllers" not in ext or _names(ext["controllers"], payload["controllers"]))
+        and ("steps" not in ext or (_is_int(ext["steps"]) and ext["steps"] >= 1))
         and _is_int(ext["tasks"]) and ext["tasks"] >= 1
         and _is_int(ext["first_id"]) and ext["first_id"] >= 0
         and _names(ext["conditions"], list(payload["conditions"]))
@@ -609,7 +614,8 @@ def _check_external(payload: dict, path: str) -> None:
         raise ValueError(
             f"{path}: 'external' must be {{'family': one of {', '.join(EXTERNAL_FAMILIES)}, "
             "'tasks': a count >= 1, 'first_id': an integer >= 0, 'conditions': some of the "
-            f"file's conditions}}, got {ext!r:.120}"
+            "file's conditions, and optionally 'controllers': some of the file's controllers, "
+            f"'steps': a budget >= 1}}, got {ext!r:.120}"
         )
     lo, hi = ext["first_id"], ext["first_id"] + ext["tasks"]
     for i, r in enumerate(payload["results"]):
@@ -618,6 +624,16 @@ def _check_external(payload: dict, path: str) -> None:
             raise ValueError(
                 f"{path}: run {i}{_run_label(r)} is of the family {ext['family']!r}, whose "
                 f"tasks are {lo}..{hi - 1} under {', '.join(ext['conditions'])}"
+            )
+        if mine and r["controller"] not in ext.get("controllers", payload["controllers"]):
+            raise ValueError(
+                f"{path}: run {i}{_run_label(r)} is of the family {ext['family']!r}, which "
+                f"runs with {', '.join(ext['controllers'])} only"
+            )
+        if mine and r["steps"] > ext.get("steps", r["steps"]):
+            raise ValueError(
+                f"{path}: run {i}{_run_label(r)} took {r['steps']} steps, beyond the "
+                f"{ext['steps']}-step budget of the {ext['family']!r} tasks"
             )
         if not mine and r["task"] >= lo:
             raise ValueError(
@@ -860,6 +876,31 @@ def _same_value(x: object, y: object, rtol: float, atol: float) -> bool:
     if isinstance(x, float) or isinstance(y, float):
         return bool(np.isclose(x, y, rtol=rtol, atol=atol))
     return x == y
+
+
+def run_budget(payload: dict, result: dict) -> int | None:
+    """The step budget a stored run was made with, where it is not the loop's.
+
+    Other labs' tasks may run with a budget of their own (``payload["external"]["steps"]``);
+    re-making one of their runs needs it (``run_one(..., steps=...)``).
+
+    Parameters
+    ----------
+    payload : dict
+        A results file's content (:func:`load_results`).
+    result : dict
+        One of its runs.
+
+    Returns
+    -------
+    int or None
+        The external budget for a run of the external family that has one; None (the
+        loop's budget) otherwise.
+    """
+    ext = payload.get("external")
+    if ext is not None and result["family"] == ext["family"]:
+        return ext.get("steps")
+    return None
 
 
 def select(results: Iterable[dict], **where) -> list[dict]:

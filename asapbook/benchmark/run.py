@@ -8,7 +8,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -41,6 +41,7 @@ __all__ = [
     "RUN_COST",
     "deployed_choice",
     "deployed_params",
+    "derived_runs",
     "prediction_loop",
     "replay",
     "run_one",
@@ -620,6 +621,9 @@ def run_suite(
     external: bool = False,
     external_conditions: Sequence[str] | None = None,
     external_tasks: int | None = None,
+    conditions: Sequence[str] | None = None,
+    external_controllers: Sequence[str] | None = None,
+    external_steps: int | None = None,
 ) -> tuple[dict[str, list[Task]], dict[str, list[Task]], dict]:
     """The whole benchmark: suites, tuning, every test run; returns ``(tuning, test, payload)``.
 
@@ -633,7 +637,11 @@ def run_suite(
     the arrival rule of ``settings.loop`` (``settle``, ``sweep``). With ``external``,
     Yu et al.'s 100 desired shapes (:func:`asapbook.benchmark.yu_tasks.yu_tasks`, ids
     from ``asapbook.benchmark.declared.EXTERNAL_FIRST_ID``) join each plant's test
-    suite, run under ``external_conditions``. The payload is what
+    suite, run under ``external_conditions`` with ``external_controllers`` and a budget
+    of ``external_steps``. The deployed controller's runs are not made again: each is
+    its chosen part's run on the same task and condition (the same loop, seed and
+    parameters: the same run bit for bit), relabelled with its name, parameters and
+    choice. The payload is what
     :func:`asapbook.benchmark.write_results` stores: the grids used, the settings
     (the arrival rule among them), the deployed controller's choices and the external
     tasks run; its ``machine`` entry lists the environments (Python, NumPy, SciPy,
@@ -679,6 +687,14 @@ def run_suite(
         The sensing conditions of the external tasks (default: every condition).
     external_tasks : int, optional
         Run only the first this many of Yu et al.'s shapes (for small runs; default all).
+    conditions : sequence of str, optional
+        The sensing conditions of the generated test tasks (default: every condition).
+    external_controllers : sequence of str, optional
+        The controllers run on the external tasks: some of ``controllers`` (default all;
+        the deployed controller needs its two parts among them).
+    external_steps : int, optional
+        The step budget of the external runs and of the deployed controller's
+        prediction on them (default the loop's).
 
     Returns
     -------
@@ -696,8 +712,10 @@ def run_suite(
         parts is), a controller has no grid in ``grids`` or a grid is bad,
         ``settings`` is not a :class:`Settings` or makes the rod too short for a
         family (``asapbook.benchmark.tasks.check_rod_size``), ``external`` is not a
-        bool, ``external_conditions`` not a list of conditions or ``external_tasks``
-        not a count of at least 1, ``log`` is not
+        bool, ``external_conditions`` or ``conditions`` not a list of conditions,
+        ``external_controllers`` not some of ``controllers`` (the deployed one with its
+        parts), ``external_tasks`` or ``external_steps`` not a count of at least 1
+        (``external_steps`` at most the loop's budget), ``log`` is not
         callable, or ``workers`` or ``scheduler`` is bad, or both are given.
     RuntimeError
         If a run fails (``asapbook.runner.JobError``, a RuntimeError).
@@ -738,6 +756,29 @@ def run_suite(
         raise ValueError(f"log must be a function or None, got {type(log).__name__}")
     say = log or (lambda _msg: None)
     external_tasks = as_optional_count(external_tasks, "external_tasks", minimum=1)
+    conditions = (
+        tuple(CONDITIONS) if conditions is None
+        else as_names(conditions, "conditions", tuple(CONDITIONS))
+    )  # fmt: skip
+    external_controllers = (
+        controllers if external_controllers is None
+        else as_names(external_controllers, "external_controllers", controllers)
+    )  # fmt: skip
+    if DEPLOYED in external_controllers and not set(DEPLOYED_PARTS) <= set(external_controllers):
+        raise ValueError(
+            f"external_controllers runs the deployed controller ({DEPLOYED}) without both its "
+            f"parts ({', '.join(DEPLOYED_PARTS)}): its runs are theirs"
+        )
+    external_steps = as_optional_count(external_steps, "external_steps", minimum=1)
+    if external_steps is not None and external_steps > settings.loop.steps:
+        raise ValueError(
+            f"external_steps = {external_steps} exceeds the loop's budget of "
+            f"{settings.loop.steps} steps"
+        )
+    outside_settings = (
+        settings if external_steps is None
+        else replace(settings, loop=settings.loop.replace(steps=external_steps))
+    )  # fmt: skip
     outside = {
         p: yu_tasks(p, settings, first_id=EXTERNAL_FIRST_ID)[:external_tasks]
         for p in plants
@@ -779,15 +820,24 @@ def run_suite(
         if deployed:
             for plant in plants:
                 chosen[plant][DEPLOYED] = deployed_params(chosen[plant])
-            choices, made = _choices(runner, test, chosen, settings, say)
+            choices, made = _choices(runner, test, chosen, settings, say, outside_settings)
         jobs = [
-            (t, c, cond, chosen[plant][c], settings, None, *made.get((plant, t.id, c), ()))
+            (t, c, cond, chosen[plant][c], outside_settings if mine else settings, None)
             for plant in plants
             for t in test[plant]
-            for c in controllers
-            for cond in (external_conditions if t.family in EXTERNAL_FAMILIES else CONDITIONS)
+            for mine in [t.family in EXTERNAL_FAMILIES]
+            for c in (external_controllers if mine else controllers)
+            if c != DEPLOYED
+            for cond in (external_conditions if mine else conditions)
         ]
         results = runner.map(_run, jobs, label="test runs", cost=_cost)
+        if deployed:
+            results = results + derived_runs(
+                results, made, chosen, [(plant, t) for plant in plants for t in test[plant]
+                                        if DEPLOYED in (external_controllers
+                                                        if t.family in EXTERNAL_FAMILIES
+                                                        else controllers)]
+            )  # fmt: skip
         say(f"{len(results)} runs ({(time.perf_counter() - t0) / 60:.1f} min so far)")
         environments = runner.environments
         busy = runner.busy_time
@@ -797,6 +847,7 @@ def run_suite(
         described = {
             "family": YU_FAMILY, "tasks": len(next(iter(outside.values()))),
             "first_id": EXTERNAL_FIRST_ID, "conditions": list(external_conditions),
+            "controllers": list(external_controllers), "steps": outside_settings.loop.steps,
         }  # fmt: skip
     payload = results_payload(
         settings, sweeps, chosen, results, time.perf_counter() - t0, tuning_tasks=tuning_tasks,
@@ -813,14 +864,81 @@ def run_suite(
     return tuning, test, payload
 
 
+def derived_runs(
+    results: Sequence[dict],
+    made: Mapping[tuple, tuple],
+    chosen: Mapping[str, Mapping[str, Mapping]],
+    tasks: Sequence[tuple[str, Task]],
+) -> list[dict]:
+    """The deployed controller's runs, each its chosen part's run relabelled.
+
+    The deployed controller runs the part it chose with that part's tuned
+    parameters, in the same loop with the same seed (:func:`run_one`): its run is the
+    part's run bit for bit. So the benchmark makes the part's run once and gives the
+    deployed controller a copy with its own name, parameters
+    (:func:`deployed_params`) and ``choice``; ``run_time_s`` is the part's run's.
+
+    Parameters
+    ----------
+    results : sequence of dict
+        The test runs made (:class:`Result` as dicts), the parts' among them.
+    made : mapping
+        ``{(plant, task id, DEPLOYED): (choice,)}`` (the choices of ``_choices``).
+    chosen : mapping
+        ``chosen[plant][controller]`` parameters, the deployed controller's included.
+    tasks : sequence of (str, Task)
+        The (plant, task) pairs the deployed controller runs on.
+
+    Returns
+    -------
+    list of dict
+        One run per task of ``tasks`` and condition its chosen part ran under.
+
+    Raises
+    ------
+    ValueError
+        If a task has no choice, or its chosen part has no run under a condition
+        another controller ran it under.
+    """
+    index = {(r["plant"], r["task"], r["controller"], r["condition"]): r for r in results}
+    ran: dict[tuple, set] = {}
+    for r in results:
+        ran.setdefault((r["plant"], r["task"]), set()).add(r["condition"])
+    out = []
+    for plant, t in tasks:
+        if (plant, t.id, DEPLOYED) not in made:
+            raise ValueError(f"the deployed controller has no choice on {plant} task {t.id}")
+        (choice,) = made[plant, t.id, DEPLOYED]
+        conds = sorted(ran.get((plant, t.id), ()), key=list(CONDITIONS).index)
+        for cond in conds:
+            part = index.get((plant, t.id, choice, cond))
+            if part is None:
+                raise ValueError(
+                    f"the deployed controller chose {choice} on {plant} task {t.id}, which has "
+                    f"no run under {cond}: run the parts wherever the deployed controller runs"
+                )
+            out.append(
+                {**part, "controller": DEPLOYED, "params": dict(chosen[plant][DEPLOYED]),
+                 "choice": choice}
+            )  # fmt: skip
+    return out
+
+
 def _choices(
-    runner, test: dict[str, list[Task]], chosen: dict, settings: Settings, say
+    runner,
+    test: dict[str, list[Task]],
+    chosen: dict,
+    settings: Settings,
+    say,
+    outside: Settings | None = None,
 ) -> tuple[dict[str, list[dict]], dict]:
     """The deployed controller's choice on every test task, one prediction per distinct
     question: tasks that pose the same problem with the same parameters on several plants
     (Yu et al.'s shapes) share one, as the prediction never sees the plant.
 
     Returns the payload's rows by plant and ``{(plant, task id, DEPLOYED): (choice,)}``.
+    ``outside``: the settings of the external tasks' runs (their budget), which their
+    predictions get too (default ``settings``).
     """
     keys: dict[tuple, int] = {}
     jobs, where = [], []
@@ -830,7 +948,8 @@ def _choices(
             key = _question(t, params)
             if key not in keys:
                 keys[key] = len(jobs)
-                jobs.append((t, params, settings))
+                mine = outside is not None and t.family in EXTERNAL_FAMILIES
+                jobs.append((t, params, outside if mine else settings))
             where.append((plant, t, keys[key]))
     answers = runner.map(
         _choose, jobs, label="the deployed controller's choices", cost=_choice_cost

@@ -115,7 +115,7 @@ def test_the_declared_settings_round_trip_and_the_old_ones_keep_their_form():
     assert not {"settle", "sweep"} & set(B.SETTINGS.to_dict()["loop"])
     stored = json.loads((DATA / "results.json").read_text())["settings"]
     assert B.Settings.from_dict(stored) == B.SETTINGS
-    assert D.EXTERNAL_CONDITIONS == D.PRIMARY_CONDITIONS
+    assert set(D.EXTERNAL_CONDITIONS) <= set(D.PRIMARY_CONDITIONS)
     assert D.DEPLOYED_PARTS == ("asap", "asap-adaptive") and D.EXTERNAL_FIRST_ID >= 200
 
 
@@ -476,6 +476,8 @@ def declared_suite():
                 2, 1, workers=1, settings=DECLARED_SHORT, log=None, plants=("arap", "elastic"),
                 controllers=D.CONTROLLERS_V2, grids=D.EQUAL_GRIDS, external=True,
                 external_conditions=D.EXTERNAL_CONDITIONS, external_tasks=3,
+                conditions=D.RUN_CONDITIONS, external_controllers=D.EXTERNAL_CONTROLLERS,
+                external_steps=120,
             )  # fmt: skip
     finally:
         patch.undo()
@@ -531,13 +533,23 @@ def test_yus_tasks_join_the_test_suite_with_ids_of_their_own(declared_suite):
         (plant, t.id, c, cond)
         for plant, ts in test.items()
         for t in ts
-        for c in D.CONTROLLERS_V2
-        for cond in (D.EXTERNAL_CONDITIONS if t.family == "yu2023" else B.CONDITIONS)
+        for yu in [t.family == "yu2023"]
+        for c in (D.EXTERNAL_CONTROLLERS if yu else D.CONTROLLERS_V2)
+        for cond in (D.EXTERNAL_CONDITIONS if yu else D.RUN_CONDITIONS)
     }
-    assert set(keys) == expect
+    made = {k for k in expect if k[2] != D.DEPLOYED}
+    assert set(keys) == made  # the deployed controller's runs are not made again
+    assert {(r["plant"], r["task"], r["controller"], r["condition"])
+            for r in payload["results"]} == expect  # fmt: skip
+    # Yu's runs get their own budget; the generated tasks' runs the loop's
+    for job in jobs:
+        yu = job[0].family == "yu2023"
+        assert job[4].loop.steps == (120 if yu else DECLARED_SHORT.loop.steps)
+        assert job[4].loop.replace(steps=200) == DECLARED_SHORT.loop
     assert payload["external"] == {
         "family": "yu2023", "tasks": 3, "first_id": D.EXTERNAL_FIRST_ID,
         "conditions": list(D.EXTERNAL_CONDITIONS),
+        "controllers": list(D.EXTERNAL_CONTROLLERS), "steps": 120,
     }  # fmt: skip
     assert payload["controllers"] == list(D.CONTROLLERS_V2)
 
@@ -551,16 +563,23 @@ def test_the_deployed_controller_is_chosen_once_per_question_and_its_runs_carry_
     # same ASAP gain was chosen on both): one prediction each
     assert len(choose_jobs) == 2 * 2 + 3
     assert all(job[1] == payload["chosen"][job[0].plant][D.DEPLOYED] for job in choose_jobs)
+    # the predictions on Yu's shapes get their runs' budget
+    assert all(job[2].loop.steps == (120 if job[0].family == "yu2023" else 200)
+               for job in choose_jobs)  # fmt: skip
     (_, _, jobs) = spy.batches[-1]
-    for job in jobs:
-        if job[1] == D.DEPLOYED:
-            assert job[6] == D.DEPLOYED_PARTS[job[0].id % 2]
-        else:
-            assert len(job) == 6
+    assert all(len(job) == 6 and job[1] != D.DEPLOYED for job in jobs)
     for plant, rows in payload["choices"].items():
         assert [r["task"] for r in rows] == [t.id for t in test[plant]]
     deployed = [r for r in payload["results"] if r["controller"] == D.DEPLOYED]
     assert {r["choice"] for r in deployed} == set(D.DEPLOYED_PARTS)
+    # each deployed run is its chosen part's run, relabelled
+    index = {(r["plant"], r["task"], r["controller"], r["condition"]): r
+             for r in payload["results"]}  # fmt: skip
+    for r in deployed:
+        assert r["choice"] == D.DEPLOYED_PARTS[r["task"] % 2]
+        part = index[r["plant"], r["task"], r["choice"], r["condition"]]
+        assert r == {**part, "controller": D.DEPLOYED, "choice": r["choice"],
+                     "params": payload["chosen"][r["plant"]][D.DEPLOYED]}  # fmt: skip
     # the payload is a valid results file
     path = tmp_path / "results.json"
     B.write_results(payload, str(path))
@@ -585,6 +604,40 @@ def test_the_suite_and_the_tuning_refuse_the_deployed_controller_without_its_par
         B.run_suite(1001, 1, workers=1, log=None, external=True)
     with pytest.raises(ValueError, match="external_conditions"):
         B.run_suite(1, 1, workers=1, log=None, external=True, external_conditions=("fog",))
+    with pytest.raises(ValueError, match="conditions"):
+        B.run_suite(1, 1, workers=1, log=None, conditions=("fog",))
+    with pytest.raises(ValueError, match="external_controllers"):
+        B.run_suite(1, 1, workers=1, log=None, external=True, external_controllers=("dr2",))
+    with pytest.raises(ValueError, match="without both its parts"):
+        B.run_suite(1, 1, workers=1, log=None, external=True,
+                    controllers=("asap", "asap-adaptive", D.DEPLOYED),
+                    external_controllers=("asap", D.DEPLOYED))  # fmt: skip
+    with pytest.raises(ValueError, match="exceeds the loop's budget"):
+        B.run_suite(1, 1, workers=1, log=None, external=True, external_steps=5000)
+
+
+def test_derived_runs_copy_the_chosen_part_and_refuse_a_missing_one(arap_tasks):
+    t = arap_tasks[0]
+    runs = [
+        new_run(task=t.id, controller=c, condition=cond, params={"gain": g})
+        for c, g in (("asap", 2.0), ("asap-adaptive", 1.0))
+        for cond in ("clean", "noise")
+    ]
+    chosen = {"arap": {D.DEPLOYED: dict(PARAMS)}}
+    out = B.derived_runs(runs, {("arap", t.id, D.DEPLOYED): ("asap-adaptive",)}, chosen,
+                         [("arap", t)])  # fmt: skip
+    assert [r["condition"] for r in out] == ["clean", "noise"]
+    for r, part in zip(out, runs[2:], strict=True):
+        assert r["controller"] == D.DEPLOYED and r["choice"] == "asap-adaptive"
+        assert r["params"] == PARAMS and part["params"] == {"gain": 1.0}  # not shared
+        assert {k: v for k, v in r.items() if k not in ("controller", "choice", "params")} == {
+            k: v for k, v in part.items() if k not in ("controller", "choice", "params")
+        }
+    with pytest.raises(ValueError, match="no choice on arap task"):
+        B.derived_runs(runs, {}, chosen, [("arap", t)])
+    with pytest.raises(ValueError, match="which has no run under noise"):
+        B.derived_runs(runs[:3], {("arap", t.id, D.DEPLOYED): ("asap-adaptive",)}, chosen,
+                       [("arap", t)])  # fmt: skip
 
 
 # --------------------------------------------------------------------------
@@ -614,8 +667,11 @@ def test_a_tiny_declared_suite_is_valid_and_its_runs_reproduce(tmp_path, capsys,
             2, 1, workers=1, settings=short, log=None, plants=["arap"],
             controllers=["asap", "asap-adaptive", D.DEPLOYED], grids=grids, external=True,
             external_conditions=D.EXTERNAL_CONDITIONS, external_tasks=1,
+            conditions=D.RUN_CONDITIONS, external_steps=40,
         )  # fmt: skip
-    assert len(payload["results"]) == 3 * (2 * len(B.CONDITIONS) + len(D.EXTERNAL_CONDITIONS))
+    runs = payload["results"]
+    assert len(runs) == 3 * (2 * len(D.RUN_CONDITIONS) + len(D.EXTERNAL_CONDITIONS))
+    assert all(r["steps"] <= 40 for r in runs if r["family"] == "yu2023")
     assert all(set(B.LATER_FIELDS) <= set(r) for r in payload["results"])
     folder = tmp_path / "declared"
     folder.mkdir()
@@ -623,8 +679,17 @@ def test_a_tiny_declared_suite_is_valid_and_its_runs_reproduce(tmp_path, capsys,
     B.write_results(payload, str(folder / "results.json"))
     script = load_script("check_reproducibility", monkeypatch)
     # one run of each (plant, controller, condition) group: the deployed ones among them
-    assert script.main(["--data", str(folder), "--runs", "9"]) == 0
-    assert "9 of 9 runs reproduced in every deterministic field" in capsys.readouterr().out
+    assert script.main(["--data", str(folder), "--runs", "6"]) == 0
+    assert "6 of 6 runs reproduced in every deterministic field" in capsys.readouterr().out
+    # and Yu's runs with their own budget, the deployed controller's among them
+    yu = [r for r in runs if r["family"] == "yu2023"]
+    folder2 = tmp_path / "yu"
+    folder2.mkdir()
+    B.save_tasks(tuning["arap"] + test["arap"], str(folder2 / "tasks_arap.json"), short)
+    only = dict(payload, results=yu, table=B.summarise(yu))
+    B.write_results(only, str(folder2 / "results.json"))
+    assert script.main(["--data", str(folder2), "--runs", "3"]) == 0
+    assert "3 of 3 runs reproduced" in capsys.readouterr().out
 
 
 def test_run_benchmark_declared_passes_the_declared_choices(tmp_path, monkeypatch):
@@ -639,9 +704,12 @@ def test_run_benchmark_declared_passes_the_declared_choices(tmp_path, monkeypatc
     monkeypatch.setattr(script.B, "run_suite", fake)
     assert script.main(["--declared", "--out", str(tmp_path / "d"), "--workers", "2"]) == 0
     (args, kwargs), *_ = calls
-    assert args == (200, 20, 2) and kwargs["settings"] is D.DECLARED_SETTINGS
-    assert kwargs["controllers"] == D.CONTROLLERS_V2 and kwargs["grids"] is D.EQUAL_GRIDS
+    assert args == (200, D.TUNING_TASKS, 2) and kwargs["settings"] is D.DECLARED_SETTINGS
+    assert kwargs["controllers"] == D.RUN_CONTROLLERS and kwargs["grids"] is D.EQUAL_GRIDS
+    assert kwargs["conditions"] == D.RUN_CONDITIONS
     assert kwargs["external"] is True and kwargs["external_conditions"] == D.EXTERNAL_CONDITIONS
+    assert kwargs["external_controllers"] == D.EXTERNAL_CONTROLLERS
+    assert kwargs["external_steps"] == D.EXTERNAL_STEPS
     assert (tmp_path / "d" / "results.json").exists()
     # the default invocation is the first benchmark's, as it was
     calls.clear()
@@ -650,3 +718,13 @@ def test_run_benchmark_declared_passes_the_declared_choices(tmp_path, monkeypatc
     assert args == (3, 20, None) and kwargs == {"scheduler": None}
     with pytest.raises(SystemExit):
         script.main(["--external-tasks", "3"])
+
+
+def test_run_budget_is_the_external_tasks_own_and_none_elsewhere():
+    runs = [new_run(task=0), new_run(task=1000, family="yu2023")]
+    p = payload(runs, external={"family": "yu2023", "tasks": 1, "first_id": 1000,
+                                "conditions": ["clean"], "steps": 300})  # fmt: skip
+    assert [B.run_budget(p, r) for r in runs] == [None, 300]
+    del p["external"]["steps"]
+    assert [B.run_budget(p, r) for r in runs] == [None, None]
+    assert B.run_budget(payload(runs[:1]), runs[0]) is None

@@ -51,3 +51,18 @@ def test_the_primary_family_is_thirty_distinct_valid_tests():
     kinds = [k for _, _, k, _, _ in D.PRIMARY]
     assert kinds.count("non-inferiority") == 18
     assert 0 < D.MARGIN < 0.2 and 0 < D.ALPHA < 0.1
+
+
+def test_the_run_keeps_every_primary_test_and_both_broyden_variants():
+    # the amendment for cost may drop secondary controllers and conditions, never a primary one
+    named = {c for _, _, _, a, b in D.PRIMARY for c in (a, b)}
+    assert named | {"broyden", "broyden-safe"} == set(D.RUN_CONTROLLERS)
+    assert list(D.RUN_CONTROLLERS) == [c for c in D.CONTROLLERS_V2 if c in D.RUN_CONTROLLERS]
+    assert D.RUN_CONDITIONS == D.PRIMARY_CONDITIONS
+    assert {cond for _, cond, *_ in D.PRIMARY} == set(D.RUN_CONDITIONS)
+    # Yu et al.'s runs: some of the run's controllers, the deployed one with its parts
+    assert set(D.EXTERNAL_CONTROLLERS) <= set(D.RUN_CONTROLLERS)
+    assert set(D.DEPLOYED_PARTS) <= set(D.EXTERNAL_CONTROLLERS)
+    assert set(D.EXTERNAL_CONDITIONS) <= set(D.RUN_CONDITIONS)
+    assert D.EXTERNAL_STEPS in B.BUDGETS and D.EXTERNAL_STEPS <= D.DECLARED_SETTINGS.loop.steps
+    assert 1 <= D.TUNING_TASKS <= 20
