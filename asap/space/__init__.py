@@ -20,6 +20,7 @@ from .model import (
     similarity_basis_3d,
     skew,
     triad_fit_3d,
+    twist_matrix_3d,
 )
 
 __all__ = [
@@ -34,4 +35,5 @@ __all__ = [
     "similarity_basis_3d",
     "skew",
     "triad_fit_3d",
+    "twist_matrix_3d",
 ]

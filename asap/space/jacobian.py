@@ -60,7 +60,8 @@ _HINGE = (
     "the rod can still fold at no energy, rotating its nodes beyond a segment about the "
     "segment's line. The chained triads carry no stiffness against this folding wherever "
     "a triad is not straight, so a curved rest shape in space is not pinned by a few "
-    "grippers (see asap.space.model), while a straight one is"
+    "grippers (see asap.space.model), while a straight one is. ASAPModel3D(rest, "
+    "twist=beta) with beta > 0 adds a term that couples consecutive triads and pins it"
 )
 
 

@@ -77,6 +77,36 @@ similarities of the rest triad. ``-A_k`` is an orthogonal projector of rank
   :func:`asap.space.servo_jacobian_3d` refuses it. Straight rest shapes
   (collinear triads) have no hinge and are fully supported.
 
+**The twist term (an addition to the paper's model).** ``ASAPModel3D(rest,
+twist=beta)`` pins the hinges with a term that couples consecutive triads.
+The fitted rotation ``omega_k = W_k q`` of each triad is linear in ``q``
+(``W_k`` the rotation rows of ``G_k^+`` times the centring), and a hinge about
+the edge ``u_k`` that triads ``k`` and ``k + 1`` share rotates one of them
+about ``u_k`` and not the other. So the term
+
+.. math::
+
+    E_t = \tfrac12 \beta \sum_k \ell_k^2 \bigl(u_k \cdot
+          (\omega_{k+1} - \omega_k)\bigr)^2, \qquad
+    A = \sum_k A_k - \beta\, T, \quad
+    T = \sum_k \ell_k^2\, r_k r_k^\top
+
+(``r_k^T q = u_k . (omega_{k+1} - omega_k)``, the linearised change of the
+angle between the two triads' planes about their shared edge, and
+``l_k^2`` the mean of the two triads' ``sum_i |p_i|^2``, so that ``E_t`` is in
+m^2 like the triads' energy and the Jacobian does not change when the rod is
+scaled) is quadratic with a constant matrix. It vanishes on every first-order
+similarity (all ``omega_k`` equal), so A keeps its seven zero-energy motions,
+and on a curved rod it leaves no other. ``beta`` is dimensionless, the
+stiffness of folding relative to the triads' own; the default 0 is the
+paper's model. It leaves the in-plane block of a planar rest shape unchanged
+(there ``u_k`` lies in the plane and the in-plane motions turn each triad
+about the normal only), so the planar reduction stays exact, and it is zero
+on a straight rod (a collinear triad's rotation about its own axis is fitted
+as zero). ``beta`` is a model parameter that the planar paper does not have;
+which value matches a real rod (a torsional against a bending stiffness) is a
+question for the plants of a later chapter.
+
 Bad input raises ``ValueError`` with a sentence, as in the planar package.
 """
 
@@ -97,6 +127,7 @@ __all__ = [
     "similarity_basis_3d",
     "skew",
     "triad_fit_3d",
+    "twist_matrix_3d",
 ]
 
 #: Singular values of a triad's fit matrix G_k below RANK_TOL times its largest are
@@ -190,6 +221,85 @@ def _range_projectors(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 _P = np.kron(np.eye(3) - 1.0 / 3.0, np.eye(3))
 
 
+def _rotation_rows(G: np.ndarray) -> np.ndarray:
+    """``W_k`` ``(m, 3, 9)``: the fitted rotation ``omega_k = W_k q_T`` of each triad's
+    stacked coordinates ``q_T`` (the rotation rows of ``G_k^+``, times the centring)."""
+    U, sv, Vt = np.linalg.svd(G, full_matrices=False)  # G = U diag(sv) Vt
+    keep = sv > RANK_TOL * sv[:, :1]
+    inv = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)
+    pinv = np.einsum("mba,mb,mib->mai", Vt, inv, U)  # (m, 4, 9)
+    return pinv[:, 1:, :] @ _P
+
+
+def _twist_rows(c: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The twist term's pairs of consecutive triads: their 4 nodes ``(m', 4)``, the rows
+    ``r_k`` over those nodes' 12 coordinates ``(m', 12)`` and the weights ``l_k^2``."""
+    tri = triads(len(c), closed)
+    m = len(tri)
+    pairs = np.arange(m) if closed and m > 1 else np.arange(m - 1)
+    if len(pairs) == 0:
+        return np.zeros((0, 4), int), np.zeros((0, 12)), np.zeros(0)
+    G = _fit_matrices(c, tri)
+    W = _rotation_rows(G)  # (m, 3, 9)
+    size = np.einsum("mi,mi->m", G[:, :, 0], G[:, :, 0])  # sum_i |p_i|^2
+    a, b = pairs, (pairs + 1) % m
+    nodes = np.concatenate([tri[a], tri[b][:, 2:]], axis=1)  # k, k+1, k+2, k+3
+    edge = c[tri[a][:, 2]] - c[tri[a][:, 1]]
+    u = edge / np.linalg.norm(edge, axis=1, keepdims=True)
+    rows = np.zeros((len(pairs), 12))
+    rows[:, 3:12] += np.einsum("pi,pij->pj", u, W[b])  # + u . omega_{k+1}
+    rows[:, 0:9] -= np.einsum("pi,pij->pj", u, W[a])  # - u . omega_k
+    return nodes, rows, 0.5 * (size[a] + size[b])
+
+
+def _twist_assemble(n: int, nodes: np.ndarray, rows: np.ndarray, w: np.ndarray) -> sp.csr_matrix:
+    d = (3 * nodes[:, :, None] + np.arange(3)).reshape(len(nodes), 12)
+    blocks = w[:, None, None] * (rows[:, :, None] * rows[:, None, :])  # exactly symmetric
+    r = np.repeat(d, 12, axis=1).ravel()
+    k = np.tile(d, (1, 12)).ravel()
+    T = sp.coo_matrix((blocks.ravel(), (r, k)), shape=(3 * n, 3 * n)).tocsr()
+    T.sum_duplicates()
+    return T
+
+
+def _as_twist(twist: object) -> float:
+    ok = isinstance(twist, (int, float, np.integer, np.floating))
+    if isinstance(twist, bool) or not ok:
+        raise ValueError(
+            "twist must be a number >= 0 (the folding stiffness relative to the triads'), "
+            f"got {twist!r:.40}"
+        )
+    beta = float(twist)
+    if not np.isfinite(beta) or beta < 0:
+        raise ValueError(f"twist must be a finite number >= 0 (0: the paper's model), got {beta!r}")
+    return beta
+
+
+def twist_matrix_3d(rest: ArrayLike, closed: bool = False) -> sp.csr_matrix:
+    """The twist term's matrix T: ``E_t = 1/2 beta q^T T q`` (an addition to eq. (3) in 3-D).
+
+    ``T = sum_k l_k^2 r_k r_k^T`` over consecutive triads, ``r_k^T q`` the change of
+    their relative rotation about their shared edge (:mod:`asap.space.model`).
+    ``ASAPModel3D(rest, twist=beta)`` uses ``A3 - beta T``.
+
+    Parameters
+    ----------
+    rest : array_like
+        ``(n, 3)`` rest shape [m].
+    closed : bool, optional
+        A closed ring (the last and first triads are consecutive too).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        Symmetric positive semidefinite ``(3n, 3n)``, dimensionless entries as A3's,
+        zero on the first-order similarities.
+    """
+    c = _as_rest3(rest, closed)
+    nodes, rows, w = _twist_rows(c, as_flag(closed, "closed"))
+    return _twist_assemble(len(c), nodes, rows, w)
+
+
 def _triad_blocks(c: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     tri = triads(len(c), closed)
     Pi, rank = _range_projectors(_fit_matrices(c, tri))
@@ -205,7 +315,7 @@ def _assemble(n: int, tri: np.ndarray, blocks: np.ndarray) -> sp.csr_matrix:
     return A
 
 
-def asap_matrix_3d(rest: ArrayLike, closed: bool = False) -> sp.csr_matrix:
+def asap_matrix_3d(rest: ArrayLike, closed: bool = False, twist: float = 0.0) -> sp.csr_matrix:
     """The constant 3-D ASAP matrix A3: the 3-D counterpart of eq. (3), sparse ``(3n, 3n)``.
 
     ``A3 = sum_k (Pi_k - P)`` over the triads, ``Pi_k`` the projector onto the
@@ -219,15 +329,23 @@ def asap_matrix_3d(rest: ArrayLike, closed: bool = False) -> sp.csr_matrix:
         ``(n, 3)`` rest shape [m] (n >= 3, consecutive nodes distinct).
     closed : bool, optional
         A closed ring (the triads wrap, m = n).
+    twist : float, optional
+        The twist term's weight ``beta >= 0`` (:func:`twist_matrix_3d`); 0, the
+        default, is the paper's model.
 
     Returns
     -------
     scipy.sparse.csr_matrix
         Symmetric negative semidefinite ``(3n, 3n)``, stacking ``[x1, y1, z1, ...]``.
     """
+    beta = _as_twist(twist)
     c = _as_rest3(rest, closed)
-    tri, blocks, _ = _triad_blocks(c, as_flag(closed, "closed"))
-    return _assemble(len(c), tri, blocks)
+    closed = as_flag(closed, "closed")
+    tri, blocks, _ = _triad_blocks(c, closed)
+    A = _assemble(len(c), tri, blocks)
+    if beta > 0:
+        A = (A - beta * _twist_assemble(len(c), *_twist_rows(c, closed))).tocsr()
+    return A
 
 
 def triad_fit_3d(q: ArrayLike, rest: ArrayLike, closed: bool = False) -> NDArray[np.float64]:
@@ -338,6 +456,11 @@ class ASAPModel3D:
         A planar ``(n, 2)`` shape is refused: that is :class:`asap.ASAPModel`'s.
     closed : bool, optional
         A closed ring (triads wrap around, m = n).
+    twist : float, optional
+        The weight ``beta >= 0`` of the twist term that couples consecutive
+        triads (:func:`twist_matrix_3d`): 0 (the default) is the paper's model,
+        which leaves a curved rod free to fold about its chords; any
+        ``beta > 0`` pins those folds.
 
     Attributes
     ----------
@@ -350,6 +473,8 @@ class ASAPModel3D:
         ``(3n, 3n)`` matrix, stacking ``[x1, y1, z1, ...]``.
     triad_ranks : numpy.ndarray
         ``rank G_k`` of each triad: 4, or 3 for a collinear triad.
+    twist : float
+        The twist term's weight.
 
     Examples
     --------
@@ -363,12 +488,18 @@ class ASAPModel3D:
            [0. , 0. , 0.5]])
     """
 
-    def __init__(self, rest: ArrayLike, closed: bool = False) -> None:
+    def __init__(self, rest: ArrayLike, closed: bool = False, twist: float = 0.0) -> None:
         closed = as_flag(closed, "closed")
+        beta = _as_twist(twist)
         c = frozen(_as_rest3(rest, closed))
-        self._rest, self._closed = c, closed
+        self._rest, self._closed, self._twist = c, closed, beta
         tri, blocks, rank = _triad_blocks(c, closed)
         self._A = _assemble(len(c), tri, blocks)
+        self._T = _twist_assemble(len(c), *_twist_rows(c, closed))
+        if beta > 0:
+            self._A = (self._A - beta * self._T).tocsr()
+        for arr in (self._T.data, self._T.indices, self._T.indptr):
+            frozen(arr)
         for arr in (self._A.data, self._A.indices, self._A.indptr):
             frozen(arr)
         self._ranks = frozen(rank.astype(int))
@@ -393,9 +524,18 @@ class ASAPModel3D:
     def triad_ranks(self) -> NDArray[np.int_]:
         return self._ranks
 
+    @property
+    def twist(self) -> float:
+        return self._twist
+
     def energy(self, q: ArrayLike) -> float:
-        """The 3-D ASAP energy at ``q``, triad by triad (:func:`asap_energy_3d`) [m^2]."""
-        return asap_energy_3d(q, self._rest, self._closed)
+        """The model's energy at ``q`` [m^2]: the triads' (:func:`asap_energy_3d`) plus
+        the twist term ``1/2 beta q^T T q``."""
+        e = asap_energy_3d(q, self._rest, self._closed)
+        if self._twist > 0:
+            x = _as_points3(q, "shape q", n=self.n).ravel()
+            e += 0.5 * self._twist * float(x @ (self._T @ x))
+        return e
 
     def forces(self, q: ArrayLike) -> NDArray[np.float64]:
         """Nodal forces ``f_a = A3 q`` (the 3-D eq. (4)), ``(n, 3)``."""
@@ -403,4 +543,5 @@ class ASAPModel3D:
         return (self._A @ x.ravel()).reshape(-1, 3)
 
     def __repr__(self) -> str:
-        return f"ASAPModel3D(n={self.n}, closed={self._closed})"
+        twist = f", twist={self._twist:g}" if self._twist > 0 else ""
+        return f"ASAPModel3D(n={self.n}, closed={self._closed}{twist})"

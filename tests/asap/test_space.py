@@ -18,6 +18,7 @@ from asap.space import (
     similarity_basis_3d,
     skew,
     triad_fit_3d,
+    twist_matrix_3d,
 )
 
 
@@ -377,3 +378,118 @@ def test_eliminating_the_linearised_similarity_gives_the_quadratic_form(triad, f
     H = sym.hessian(Emin, list(q))  # E = 1/2 q^T H q, so A_k = -H
     A = asap_matrix_3d(np.array(triad, float)).toarray()
     np.testing.assert_allclose(np.array(H, dtype=float), -A, atol=1e-12)
+
+
+# ------------------------------------------------------------------ the twist term
+
+
+def hinge(c: np.ndarray, j: int) -> np.ndarray:
+    """The first-order fold of nodes j+2, ... about the line through c_j, c_{j+1}."""
+    axis = (c[j + 1] - c[j]) / np.linalg.norm(c[j + 1] - c[j])
+    v = np.zeros_like(c)
+    v[j + 2 :] = np.cross(axis, c[j + 2 :] - c[j])
+    return v.ravel()
+
+
+def test_twist_zero_is_the_papers_model_and_any_positive_twist_pins_the_hinges():
+    c = helix(12)
+    assert abs(asap_matrix_3d(c, twist=0.0) - asap_matrix_3d(c)).max() == 0.0
+    A = asap_matrix_3d(c, twist=1.0).toarray()
+    assert abs(A - A.T).max() < 1e-13 and np.linalg.eigvalsh(A).max() < 1e-11
+    # the seven similarities stay free, and nothing else: 3n - 7 stiff motions
+    assert abs(A @ similarity_basis_3d(c)).max() < 1e-11
+    ev = np.linalg.eigvalsh(-A)
+    assert int(np.sum(ev < 1e-10 * ev.max())) == 7
+    # a fold about the chord (j, j+1) turns triad j by one radian about its edge and
+    # leaves triad j-1: the twist term, its only cost, is that pair's weight l^2
+    T = twist_matrix_3d(c)
+
+    def size(k):
+        p = c[k : k + 3] - c[k : k + 3].mean(axis=0)
+        return float(np.sum(p**2))
+
+    for j in range(1, len(c) - 2):
+        v = hinge(c, j)
+        assert abs(asap_matrix_3d(c) @ v).max() < 1e-12
+        assert np.isclose(v @ T @ v, 0.5 * (size(j - 1) + size(j)), rtol=1e-9)
+        assert np.isclose(-0.5 * v @ A @ v, 0.5 * v @ T @ v, rtol=1e-9)
+    # the fold about the first segment turns the whole rod: a rotation, free
+    assert abs(T @ hinge(c, 0)).max() < 1e-12
+
+
+def test_the_twist_term_is_the_relative_rotation_of_consecutive_triads_about_their_edge():
+    # independent of the model's assembly: fit each triad's rotation to a random motion
+    # with numpy's least squares and sum the squared relative turns about the shared edges
+    rng = np.random.default_rng(7)
+    c = helix(9)
+    v = rng.normal(size=c.shape) * 1e-2
+    omegas, sizes = [], []
+    for k in range(len(c) - 2):
+        p = c[k : k + 3] - c[k : k + 3].mean(axis=0)
+        dq = v[k : k + 3] - v[k : k + 3].mean(axis=0)
+        G = np.concatenate([p.reshape(-1, 1), -np.vstack([skew(pi) for pi in p])], axis=1)
+        theta = np.linalg.lstsq(G, dq.ravel(), rcond=None)[0]
+        omegas.append(theta[1:])
+        sizes.append(np.sum(p**2))
+    e = 0.0
+    for k in range(len(c) - 3):
+        u = (c[k + 2] - c[k + 1]) / np.linalg.norm(c[k + 2] - c[k + 1])
+        e += 0.5 * 0.5 * (sizes[k] + sizes[k + 1]) * (u @ (omegas[k + 1] - omegas[k])) ** 2
+    x = v.ravel()
+    assert np.isclose(0.5 * x @ twist_matrix_3d(c) @ x, e, rtol=1e-10)
+    m = ASAPModel3D(c, twist=2.5)
+    q = c + v
+    assert np.isclose(m.energy(q), asap_energy_3d(q, c) + 2.5 * e, rtol=1e-9)
+    assert np.isclose(m.energy(q), -0.5 * x @ m.A @ x, rtol=1e-8)
+
+
+def test_the_twist_term_keeps_the_planar_reduction_and_straight_rods():
+    t = np.linspace(0.0, 2.0, 12)
+    arc = np.c_[np.cos(t), np.sin(t), np.zeros(12)]
+    model = ASAPModel3D(arc, twist=1.0)
+    ip = plane_dofs(range(12))
+    planar = asap.ASAPModel(arc[:, :2]).A
+    planar = planar.toarray() if hasattr(planar, "toarray") else np.asarray(planar)
+    assert abs(model.A.toarray()[np.ix_(ip, ip)] - planar).max() < 1e-13
+    # the curved planar rest is now pinned by two pose-like pairs of nodes, and its
+    # in-plane Jacobian is the planar one
+    grips, servo = [0, 1, 10, 11], [5]
+    J = servo_jacobian_3d(model, grips, servo)
+    Jp = asap.servo_jacobian(asap.ASAPModel(arc[:, :2]), grips, servo)
+    cols = np.array([3 * i + k for i in range(4) for k in (0, 1)])
+    assert abs(J[np.ix_([0, 1], cols)] - Jp).max() < 1e-12
+    with pytest.raises(ValueError, match="fold at no energy"):
+        servo_jacobian_3d(ASAPModel3D(arc), grips, servo)
+    # a straight rod: the term is zero
+    assert abs(twist_matrix_3d(STRAIGHT)).max() < 1e-12
+
+
+def test_the_twist_jacobian_does_not_change_when_the_rod_is_scaled_or_turned():
+    c = helix(12)
+    grips, servo = [0, 1, 10, 11], [4, 7]
+    J = servo_jacobian_3d(ASAPModel3D(c, twist=1.0), grips, servo)
+    assert abs(servo_jacobian_3d(ASAPModel3D(3.0 * c, twist=1.0), grips, servo) - J).max() < 1e-10
+    R = rotation([0.3, 1.0, -0.4], 1.1)
+    Jr = servo_jacobian_3d(ASAPModel3D(c @ R.T, twist=1.0), grips, servo)
+    Rs, Rg = np.kron(np.eye(len(servo)), R), np.kron(np.eye(len(grips)), R)
+    assert abs(Jr - Rs @ J @ Rg.T).max() < 1e-10
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), True, "1", None])
+def test_a_bad_twist_is_refused_with_a_sentence(bad):
+    with pytest.raises(ValueError, match="twist must be"):
+        ASAPModel3D(helix(6), twist=bad)
+    with pytest.raises(ValueError, match="twist must be"):
+        asap_matrix_3d(helix(6), twist=bad)
+
+
+def test_the_twist_term_wraps_on_a_ring():
+    t = np.linspace(0.0, 2 * np.pi, 10, endpoint=False)
+    ring = np.c_[np.cos(t), np.sin(t), 0.2 * np.sin(2 * t)]
+    A = asap_matrix_3d(ring, closed=True, twist=1.0).toarray()
+    assert abs(A @ similarity_basis_3d(ring, closed=True)).max() < 1e-11
+    ev = np.linalg.eigvalsh(-A)
+    assert int(np.sum(ev < 1e-10 * ev.max())) == 7
+    assert repr(ASAPModel3D(ring, closed=True, twist=0.5)) == (
+        "ASAPModel3D(n=10, closed=True, twist=0.5)"
+    )
