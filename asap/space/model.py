@@ -224,11 +224,7 @@ _P = np.kron(np.eye(3) - 1.0 / 3.0, np.eye(3))
 def _rotation_rows(G: np.ndarray) -> np.ndarray:
     """``W_k`` ``(m, 3, 9)``: the fitted rotation ``omega_k = W_k q_T`` of each triad's
     stacked coordinates ``q_T`` (the rotation rows of ``G_k^+``, times the centring)."""
-    U, sv, Vt = np.linalg.svd(G, full_matrices=False)  # G = U diag(sv) Vt
-    keep = sv > RANK_TOL * sv[:, :1]
-    inv = np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)
-    pinv = np.einsum("mba,mb,mib->mai", Vt, inv, U)  # (m, 4, 9)
-    return pinv[:, 1:, :] @ _P
+    return np.linalg.pinv(G, rcond=RANK_TOL)[:, 1:, :] @ _P  # as triad_fit_3d fits
 
 
 def _twist_rows(c: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
