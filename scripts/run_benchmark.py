@@ -52,7 +52,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--tasks", type=int, default=200, help="test tasks per plant (default 200)")
+    ap.add_argument(
+        "--tasks",
+        type=int,
+        default=None,
+        help="test tasks per plant (default 200; with --declared, its TEST_TASKS)",
+    )
     ap.add_argument(
         "--tuning-tasks",
         type=int,
@@ -100,7 +105,9 @@ def main(argv=None) -> int:
         ap.error(f"--workers must be at least 1, got {args.workers}")
     if args.tuning_tasks is None:
         args.tuning_tasks = D.TUNING_TASKS if args.declared else 20
-    full = args.tasks >= 200
+    if args.tasks is None:
+        args.tasks = D.TEST_TASKS if args.declared else 200
+    full = args.tasks >= (D.TEST_TASKS if args.declared else 200)
     if args.declared:  # a smaller declared run never takes the full run's folder
         full = full and args.tuning_tasks >= D.TUNING_TASKS and args.external_tasks is None
     folder = "benchmark-declared" if args.declared else "benchmark"

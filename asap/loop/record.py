@@ -64,6 +64,8 @@ class Record:
         The strain limit stopped the robot.
     stalled : bool
         The stall detector ended the run (``LoopSettings.stall``).
+    out_of_patience : bool
+        The no-progress rule ended the run (``LoopSettings.patience``).
     diverged : str or None
         Why the run diverged, if it ended so (``LoopSettings.on_divergence = "stop"``).
     arrived_at : int or None
@@ -100,19 +102,28 @@ class Record:
     condition: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     blocked: bool = False
     stalled: bool = False
+    out_of_patience: bool = False
     diverged: str | None = None
     arrived_at: int | None = None
     hover_share: float | None = None
     settled: tuple[tuple[float, int | None], ...] = ()
 
     #: What can become of a run (:attr:`outcome`).
-    OUTCOMES = ("arrived", "stalled", "diverged", "stopped by the strain limit", "out of budget")
+    OUTCOMES = (
+        "arrived",
+        "stalled",
+        "out of patience",
+        "diverged",
+        "stopped by the strain limit",
+        "out of budget",
+    )
 
     @property
     def outcome(self) -> str:
         """What became of the run, one of :attr:`OUTCOMES`: it arrived (``||e|| <= tol``, on
-        ``settings.settle`` consecutive steps), the stall detector found it stuck, it
-        diverged, the strain limit stopped the robot, or the step budget ran out."""
+        ``settings.settle`` consecutive steps), the stall detector found it stuck, the
+        no-progress rule (``settings.patience``) ended it, it diverged, the strain limit
+        stopped the robot, or the step budget ran out."""
         if self.converged:
             return "arrived"
         if self.blocked:
@@ -121,6 +132,8 @@ class Record:
             return "diverged"
         if self.stalled:
             return "stalled"
+        if self.out_of_patience:
+            return "out of patience"
         return "out of budget"
 
     @property
@@ -139,6 +152,9 @@ class Record:
             "arrived": arrived,
             "stalled": f"stalled after {k} steps at {mm}: the error no longer falls and the "
             "grippers no longer move",
+            "out of patience": f"out of patience after {k} steps at {mm}: for "
+            f"{self.settings.patience} steps the error was never within the tolerance and "
+            f"never improved on its best by {self.settings.patience_drop:.0%}",
             "diverged": f"diverged after {k} steps: {self.diverged}",
             "stopped by the strain limit": f"stopped after {k} steps at {mm}: every part of the "
             f"next command would stretch the rod beyond {self.settings.max_strain}",
@@ -313,6 +329,7 @@ def concat_records(records: Sequence[Record]) -> StagedRecord:
         condition=np.concatenate([np.asarray(r.condition) for r in records]),
         blocked=any(r.blocked for r in records),
         stalled=any(r.stalled for r in records),
+        out_of_patience=any(r.out_of_patience for r in records),
         diverged=next((r.diverged for r in records if r.diverged is not None), None),
         arrived_at=(
             before + last.arrived_at if converged and last.arrived_at is not None else None

@@ -198,7 +198,7 @@ def simulate(
 
     rec = _Recorder(q, state, plant)
     arrival = _Arrival(settings)
-    converged = blocked = stalled = False
+    converged = blocked = stalled = impatient = False
     diverged = None
     for _ in range(steps + 1):
         e = controller.error(q[servoed], tgt)
@@ -214,6 +214,9 @@ def simulate(
             and rec.stalled(settings.stall, settings.stall_drop, tol)
         ):
             stalled = True
+            break
+        if arrival.out_of_patience():
+            impatient = True
             break
         seen = sensor.shape(rec.shapes)
         t0 = time.perf_counter()
@@ -254,6 +257,7 @@ def simulate(
         weights=controller.weights,
         blocked=blocked,
         stalled=stalled,
+        out_of_patience=impatient,
         diverged=diverged,
         arrived_at=arrival.arrived_at,
         hover_share=arrival.hover_share,
@@ -344,11 +348,22 @@ class _Arrival:
         self.arrived_at: int | None = None
         #: steps since the first one within tol (inclusive), and those of them within tol
         self.since = self.hovered = 0
+        #: the no-progress rule (LoopSettings.patience): every error norm so far, the
+        #: smallest up to each step, and the last step within tol
+        self.patience, self.drop = settings.patience, settings.patience_drop
+        self.norms: list[float] = []
+        self.best: list[float] = []
+        self.last_within: int | None = None
 
     def arrived(self, norm: float, step: int) -> bool:
         """Step ``step`` (the error after ``step`` control steps) had ``||e|| = norm``:
         whether the run has now arrived (``settle`` consecutive steps within ``tol``)."""
         self.within = bool(norm <= self.tol)
+        if self.patience is not None:
+            self.norms.append(float(norm))
+            self.best.append(min(self.best[-1], float(norm)) if self.best else float(norm))
+            if self.within:
+                self.last_within = len(self.norms) - 1
         self.run = self.run + 1 if self.within else 0
         if self.within or self.since:
             self.since += 1
@@ -361,6 +376,18 @@ class _Arrival:
             self.arrived_at = step - self.window + 1
             return True
         return False
+
+    def out_of_patience(self) -> bool:
+        """The no-progress rule (:attr:`LoopSettings.patience`) on the steps so far: none
+        of the last ``patience`` was within ``tol``, and their smallest error is above
+        ``(1 - patience_drop)`` times the smallest before them."""
+        w = self.patience
+        k = len(self.norms) - 1  # the last step
+        if w is None or k < w:
+            return False
+        if self.last_within is not None and self.last_within > k - w:
+            return False
+        return min(self.norms[k - w + 1 :]) > (1.0 - self.drop) * self.best[k - w]
 
     @property
     def hover_share(self) -> float | None:

@@ -19,6 +19,8 @@ _LATER = {
     "on_divergence": "raise",
     "settle": 1,
     "sweep": (),
+    "patience": None,
+    "patience_drop": 0.05,
 }
 
 
@@ -108,6 +110,17 @@ class LoopSettings:
         every larger tolerance, so each of those has its answer when the run
         arrives, but a tolerance below ``tol`` may be left unanswered (None) only
         because the run stopped first. Empty by default.
+    patience : int or None
+        The benchmark's no-progress rule (not an equation of the paper): stop a run, out
+        of patience (``Record.outcome == "out of patience"``), once none of the last
+        ``patience`` steps was within ``tol`` and the smallest true ``||e||`` among them is
+        above ``(1 - patience_drop)`` times the smallest before them: for that long the
+        run has neither touched the tolerance nor improved on its best. Unlike ``stall``
+        it does not ask the grippers to rest, so it ends a run under sensing noise that
+        hovers, still moving, above the tolerance. None (the default): never.
+    patience_drop : float
+        The relative improvement on the best error that counts as progress for
+        ``patience``, in (0, 1).
 
     Raises
     ------
@@ -138,6 +151,8 @@ class LoopSettings:
     on_divergence: str = "raise"
     settle: int = 1
     sweep: tuple[float, ...] = ()
+    patience: int | None = None
+    patience_drop: float = 0.05
 
     def __post_init__(self) -> None:
         checked = {
@@ -155,9 +170,17 @@ class LoopSettings:
             "on_divergence": self.on_divergence,
             "settle": as_count(self.settle, "settle (a number of consecutive steps)", minimum=1),
             "sweep": _sweep(self.sweep),
+            "patience": (
+                None
+                if self.patience is None
+                else as_count(self.patience, "patience (a number of steps)", minimum=1)
+            ),
+            "patience_drop": as_positive(self.patience_drop, "patience_drop"),
         }
         if not checked["stall_drop"] < 1.0:
             raise ValueError(f"stall_drop is a fraction in (0, 1), got {self.stall_drop!r}")
+        if not checked["patience_drop"] < 1.0:
+            raise ValueError(f"patience_drop is a fraction in (0, 1), got {self.patience_drop!r}")
         if self.on_divergence not in ("raise", "stop"):
             raise ValueError(f"on_divergence must be 'raise' or 'stop', got {self.on_divergence!r}")
         for k, v in checked.items():
@@ -176,8 +199,9 @@ class LoopSettings:
     def to_dict(self) -> dict:
         """The fields as a JSON-friendly dict (the seed and the sweep as lists).
 
-        The stall detector's, the divergence and the arrival rule's fields (``settle``,
-        ``sweep``) are left out while they have their defaults, so that settings stored
+        The stall detector's, the divergence, the arrival rule's (``settle``, ``sweep``)
+        and the no-progress rule's fields (``patience``, ``patience_drop``) are left out
+        while they have their defaults, so that settings stored
         before they existed read back equal."""
         d = asdict(self)
         if isinstance(d["seed"], tuple):

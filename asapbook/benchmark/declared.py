@@ -65,6 +65,27 @@ What is run (an amendment for cost, fixed before the run and argued from cost al
     * the deployed controller's runs are not made again: each is its chosen part's run
       on the same task and condition, which it equals bit for bit (the loop, the seed and
       the parameters are the same), relabelled (``run_suite``).
+
+A second amendment for cost (fixed before the third run, argued from cost alone)
+    The run of the first amendment took 81 minutes on two cores (162 core-minutes: 107
+    in test runs, 27 in predictions, 21 in tuning). Runs that never arrive made most of
+    it: 66 % of the test runs' steps were spent by the 1 437 runs that failed, most of
+    them going the full 1 200 steps, under noise still moving, at an error they no
+    longer improved on. Three cuts bring it under 45 minutes:
+
+    * the no-progress rule :data:`PATIENCE` (``asap.LoopSettings(patience=...)``): a run
+      ends, failed, once for :data:`PATIENCE` steps (10 s) it has neither been within the
+      tolerance nor improved on its best error by :data:`PATIENCE_DROP`. It is part of
+      the scoring from now on: "arrived" means within 1 mm for 2 s, within 120 s, with
+      no 10 s stretch of no progress on the way. Its window was chosen on the tuning
+      tasks (never the test tasks): run to the full budget with the first amendment's
+      gains, a 100-step window cut 47 % of their steps and ended 11 of their 220
+      arrivals early; 150 and 200 steps cut 39 % and 32 % and ended 10 and 8. The
+      deployed controller's prediction keeps its own loop (:func:`prediction_loop`);
+    * :data:`TEST_TASKS` test tasks per rod, the first of the same test suite;
+    * Yu et al.'s shapes run with ASAP and the oracle only (:data:`EXTERNAL_CONTROLLERS`),
+      so that they need no prediction: in the first amendment's run the deployed
+      controller's prediction on them cost 17.6 core-minutes, and no run on them arrived.
 """
 
 from __future__ import annotations
@@ -86,12 +107,15 @@ __all__ = [
     "EXTERNAL_FIRST_ID",
     "EXTERNAL_STEPS",
     "MARGIN",
+    "PATIENCE",
+    "PATIENCE_DROP",
     "PRIMARY",
     "PRIMARY_CONDITIONS",
     "RUN_CONDITIONS",
     "RUN_CONTROLLERS",
     "SETTLE_STEPS",
     "SWEEP",
+    "TEST_TASKS",
     "TUNING_EVALUATIONS",
     "TUNING_TASKS",
     "tuning_evaluations",
@@ -186,10 +210,19 @@ def tuning_evaluations(grids: dict[str, dict[str, tuple]]) -> dict[str, int]:
 #: prediction says the offline law arrives, and the one it deploys wherever it does not.
 #: Each part keeps its own tuned parameters.
 DEPLOYED_PARTS = ("asap", "asap-adaptive")
-#: The benchmark's settings with the declared arrival rule and tolerance sweep: the rods and
-#: the robot of the first benchmark, ``settle`` = :data:`SETTLE_STEPS`, ``sweep`` = :data:`SWEEP`.
+#: The benchmark's settings with the declared arrival rule, tolerance sweep and no-progress
+#: rule: the rods and the robot of the first benchmark, ``settle`` = :data:`SETTLE_STEPS`,
+#: ``sweep`` = :data:`SWEEP`, ``patience`` = :data:`PATIENCE`.
+#: The no-progress rule of the second amendment: a run ends, failed, after this many steps
+#: (10 s) neither within the tolerance nor better than its best by :data:`PATIENCE_DROP`.
+PATIENCE = 100
+#: The relative improvement on a run's best error that counts as progress.
+PATIENCE_DROP = 0.05
 DECLARED_SETTINGS: Settings = replace(
-    SETTINGS, loop=SETTINGS.loop.replace(settle=SETTLE_STEPS, sweep=SWEEP)
+    SETTINGS,
+    loop=SETTINGS.loop.replace(
+        settle=SETTLE_STEPS, sweep=SWEEP, patience=PATIENCE, patience_drop=PATIENCE_DROP
+    ),
 )
 #: The id of the first of Yu et al.'s tasks on a rod (task ``k`` has id ``EXTERNAL_FIRST_ID + k``),
 #: above every id of the generated test suite, so that no two test tasks of a rod share one.
@@ -206,9 +239,11 @@ RUN_CONTROLLERS = ("asap", "asap-adaptive", "broyden", "oracle", "broyden-safe",
 RUN_CONDITIONS = PRIMARY_CONDITIONS
 #: Tuning tasks per rod (the first benchmark had 20).
 TUNING_TASKS = 10
-#: The controllers Yu et al.'s tasks are run with: the offline law, adaptive ASAP, the
-#: oracle and the deployed controller (which deploys one of the first two).
-EXTERNAL_CONTROLLERS = ("asap", "asap-adaptive", "oracle", DEPLOYED)
+#: Test tasks per rod (the first of the test suite; the first benchmark had 200).
+TEST_TASKS = 150
+#: The controllers Yu et al.'s tasks are run with: the offline law and the oracle (first
+#: declared: also adaptive ASAP and the deployed controller; cut for cost).
+EXTERNAL_CONTROLLERS = ("asap", "oracle")
 #: The sensing condition Yu et al.'s tasks are run under (first declared: clean and noise;
 #: cut for cost).
 EXTERNAL_CONDITIONS = ("clean",)

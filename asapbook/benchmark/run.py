@@ -638,7 +638,8 @@ def run_suite(
     Yu et al.'s 100 desired shapes (:func:`asapbook.benchmark.yu_tasks.yu_tasks`, ids
     from ``asapbook.benchmark.declared.EXTERNAL_FIRST_ID``) join each plant's test
     suite, run under ``external_conditions`` with ``external_controllers`` and a budget
-    of ``external_steps``. The deployed controller's runs are not made again: each is
+    of ``external_steps`` (the deployed controller's prediction is made only on the
+    tasks it runs on). The deployed controller's runs are not made again: each is
     its chosen part's run on the same task and condition (the same loop, seed and
     parameters: the same run bit for bit), relabelled with its name, parameters and
     choice. The payload is what
@@ -820,7 +821,13 @@ def run_suite(
         if deployed:
             for plant in plants:
                 chosen[plant][DEPLOYED] = deployed_params(chosen[plant])
-            choices, made = _choices(runner, test, chosen, settings, say, outside_settings)
+            # a prediction only where the deployed controller runs
+            asked = {
+                plant: [t for t in ts if DEPLOYED in (
+                    external_controllers if t.family in EXTERNAL_FAMILIES else controllers)]
+                for plant, ts in test.items()
+            }  # fmt: skip
+            choices, made = _choices(runner, asked, chosen, settings, say, outside_settings)
         jobs = [
             (t, c, cond, chosen[plant][c], outside_settings if mine else settings, None)
             for plant in plants

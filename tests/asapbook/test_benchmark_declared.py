@@ -463,9 +463,13 @@ class Spy:
         )  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def declared_suite():
-    """The declared suite on two rods, tiny: 2 test and 1 tuning task, 3 of Yu's shapes."""
+#: Yu et al.'s shapes run here with the deployed controller too (the declared run leaves it
+#: out), so that its predictions on them, shared between rods, are exercised.
+YU_CONTROLLERS = ("asap", "asap-adaptive", "oracle", D.DEPLOYED)
+
+
+def spied_suite(external_controllers, plants=("arap", "elastic")):
+    """The declared suite, tiny: 2 test and 1 tuning task, 3 of Yu's shapes (no simulation)."""
     Spy.instances.clear()
     patch = pytest.MonkeyPatch()
     patch.setattr(run_module, "Runner", Spy)
@@ -473,16 +477,32 @@ def declared_suite():
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "run_suite runs in this process", RuntimeWarning)
             out = B.run_suite(
-                2, 1, workers=1, settings=DECLARED_SHORT, log=None, plants=("arap", "elastic"),
+                2, 1, workers=1, settings=DECLARED_SHORT, log=None, plants=plants,
                 controllers=D.CONTROLLERS_V2, grids=D.EQUAL_GRIDS, external=True,
                 external_conditions=D.EXTERNAL_CONDITIONS, external_tasks=3,
-                conditions=D.RUN_CONDITIONS, external_controllers=D.EXTERNAL_CONTROLLERS,
+                conditions=D.RUN_CONDITIONS, external_controllers=external_controllers,
                 external_steps=120,
             )  # fmt: skip
     finally:
         patch.undo()
     (spy,) = Spy.instances
     return (*out, spy)
+
+
+@pytest.fixture(scope="module")
+def declared_suite():
+    return spied_suite(YU_CONTROLLERS)
+
+
+def test_no_prediction_is_made_where_the_deployed_controller_does_not_run():
+    tuning, test, payload, spy = spied_suite(D.EXTERNAL_CONTROLLERS, plants=("arap",))
+    assert D.DEPLOYED not in D.EXTERNAL_CONTROLLERS
+    (choose_jobs,) = [batch for _, fn, batch in spy.batches if fn is run_module._choose]
+    generated = [t.id for t in test["arap"] if t.family != "yu2023"]
+    assert sorted(job[0].id for job in choose_jobs) == generated == [0, 1]
+    assert [r["task"] for r in payload["choices"]["arap"]] == generated
+    yu = {r["controller"] for r in payload["results"] if r["task"] >= D.EXTERNAL_FIRST_ID}
+    assert yu == set(D.EXTERNAL_CONTROLLERS)
 
 
 def test_every_controller_is_tuned_on_the_same_number_of_runs(declared_suite):
@@ -534,7 +554,7 @@ def test_yus_tasks_join_the_test_suite_with_ids_of_their_own(declared_suite):
         for plant, ts in test.items()
         for t in ts
         for yu in [t.family == "yu2023"]
-        for c in (D.EXTERNAL_CONTROLLERS if yu else D.CONTROLLERS_V2)
+        for c in (YU_CONTROLLERS if yu else D.CONTROLLERS_V2)
         for cond in (D.EXTERNAL_CONDITIONS if yu else D.RUN_CONDITIONS)
     }
     made = {k for k in expect if k[2] != D.DEPLOYED}
@@ -549,7 +569,7 @@ def test_yus_tasks_join_the_test_suite_with_ids_of_their_own(declared_suite):
     assert payload["external"] == {
         "family": "yu2023", "tasks": 3, "first_id": D.EXTERNAL_FIRST_ID,
         "conditions": list(D.EXTERNAL_CONDITIONS),
-        "controllers": list(D.EXTERNAL_CONTROLLERS), "steps": 120,
+        "controllers": list(YU_CONTROLLERS), "steps": 120,
     }  # fmt: skip
     assert payload["controllers"] == list(D.CONTROLLERS_V2)
 
@@ -704,7 +724,7 @@ def test_run_benchmark_declared_passes_the_declared_choices(tmp_path, monkeypatc
     monkeypatch.setattr(script.B, "run_suite", fake)
     assert script.main(["--declared", "--out", str(tmp_path / "d"), "--workers", "2"]) == 0
     (args, kwargs), *_ = calls
-    assert args == (200, D.TUNING_TASKS, 2) and kwargs["settings"] is D.DECLARED_SETTINGS
+    assert args == (D.TEST_TASKS, D.TUNING_TASKS, 2) and kwargs["settings"] is D.DECLARED_SETTINGS
     assert kwargs["controllers"] == D.RUN_CONTROLLERS and kwargs["grids"] is D.EQUAL_GRIDS
     assert kwargs["conditions"] == D.RUN_CONDITIONS
     assert kwargs["external"] is True and kwargs["external_conditions"] == D.EXTERNAL_CONDITIONS
