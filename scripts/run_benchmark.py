@@ -9,7 +9,8 @@
 The default is the first benchmark: seven controllers, a success at the first step within 1 mm.
 ``--declared`` runs the second with the choices fixed before its runs in
 :mod:`asapbook.benchmark.declared`: the arrival rule (within 1 mm on ``SETTLE_STEPS`` consecutive
-steps) and the tolerance sweep (``DECLARED_SETTINGS``), the controllers ``RUN_CONTROLLERS``
+steps), the tolerance sweep and the no-progress rule (``PATIENCE`` steps; all in
+``DECLARED_SETTINGS``), ``TEST_TASKS`` test tasks per rod, the controllers ``RUN_CONTROLLERS``
 (the deployed one among them, tuned as its two parts are, its runs its chosen part's) under
 ``RUN_CONDITIONS``, the equal tuning grids ``EQUAL_GRIDS`` on ``TUNING_TASKS`` tuning tasks per
 rod, and Yu et al.'s 100 desired shapes on every rod beside the test suite (ids from

@@ -26,8 +26,10 @@ __all__ = [
     "TOLERANCES",
     "comparisons",
     "deployed_goal",
+    "ended_without_progress",
     "family_table",
     "outcomes",
+    "rule_cost",
     "tolerance_sweep",
     "verdict_changes",
 ]
@@ -56,6 +58,113 @@ SECONDARY: tuple[tuple[str, str, str, str, str], ...] = tuple(
         for cond in PRIMARY_CONDITIONS
     ]
 )
+
+
+def ended_without_progress(run: Mapping, budget: int = STEP_BUDGET) -> bool:
+    """Whether the declared no-progress rule ended a stored run.
+
+    Under :data:`asapbook.benchmark.declared.DECLARED_SETTINGS` a run ends in one of four
+    ways: it arrives, the strain limit stops the robot (``blocked``), the no-progress
+    rule stops it (``LoopSettings.patience``, an amendment of the declaration), or its
+    budget runs out. The loop raises on divergence and has no stall detector, so a run
+    that neither arrived nor was blocked and ended before its budget was ended by the
+    rule.
+
+    Parameters
+    ----------
+    run : mapping
+        A stored run (``success``, ``blocked``, ``steps``).
+    budget : int, optional
+        The run's step budget (Yu et al.'s shapes have their own:
+        :func:`asapbook.benchmark.run_budget`).
+
+    Returns
+    -------
+    bool
+    """
+    return (not run["success"]) and (not run["blocked"]) and run["steps"] < budget
+
+
+def rule_cost(
+    results: Iterable[Mapping],
+    before: Mapping,
+    chosen: Mapping[str, Mapping[str, Mapping[str, float]]],
+    budget: int = STEP_BUDGET,
+) -> list[dict]:
+    """What the no-progress rule cost: the same tasks run before it, group by group.
+
+    ``before`` holds the outcome and the steps of runs made with the same settings but
+    for the rule (``LoopSettings.patience``). Where a controller was tuned to the same
+    parameters in both, a run with the rule is the run without it cut where the rule
+    stopped it (the loop, the seed and the parameters are the same), so every arrival
+    with the rule is an arrival without it, at the same step; an arrival without the
+    rule that the rule stopped is an arrival it cost. The comparison counts both, and
+    any run that breaks this (``broken``, which should be 0).
+
+    Parameters
+    ----------
+    results : iterable of mapping
+        Stored runs with the rule (:func:`asapbook.benchmark.load_results`).
+    before : mapping
+        ``{"fields": [...], "runs": [[...], ...], "chosen": {...}}``: the runs without
+        the rule, as rows of ``plant, task, controller, condition, success, steps``,
+        and the parameters they were tuned to.
+    chosen : mapping
+        The parameters tuned with the rule, by plant and controller.
+    budget : int, optional
+        The runs' step budget.
+
+    Returns
+    -------
+    list of dict
+        One per ``(plant, controller, condition)`` of ``before``: ``plant``,
+        ``controller``, ``condition``, ``tasks`` (compared), ``same_params``,
+        ``arrived_before``, ``arrived``, ``lost`` (arrivals the rule stopped; None
+        where the parameters differ), ``stopped`` (runs the rule ended) and ``broken``.
+
+    Raises
+    ------
+    ValueError
+        If ``before`` does not have the fields named above, or a run of ``before`` has
+        no counterpart among ``results``.
+    """
+    want = ["plant", "task", "controller", "condition", "success", "steps"]
+    if not isinstance(before, Mapping) or list(before.get("fields", [])) != want:
+        raise ValueError(f"before must list its runs' fields as {want}")
+    index = {(r["plant"], r["task"], r["controller"], r["condition"]): r for r in results}
+    groups: dict[tuple, dict] = {}
+    for plant, task, controller, condition, success, steps in before["runs"]:
+        now = index.get((plant, task, controller, condition))
+        if now is None:
+            raise ValueError(
+                f"the run of {controller} on {plant} task {task} ({condition}) before the rule "
+                "has no counterpart with it"
+            )
+        same = dict(before["chosen"][plant][controller]) == dict(chosen[plant][controller])
+        g = groups.setdefault(
+            (plant, controller, condition),
+            {"plant": plant, "controller": controller, "condition": condition, "tasks": 0,
+             "same_params": same, "arrived_before": 0, "arrived": 0, "lost": 0, "stopped": 0,
+             "broken": 0},
+        )  # fmt: skip
+        stopped = ended_without_progress(now, budget)
+        g["tasks"] += 1
+        g["arrived_before"] += bool(success)
+        g["arrived"] += bool(now["success"])
+        g["stopped"] += stopped
+        if same:
+            g["lost"] += bool(success) and stopped
+            cut_short = stopped and now["steps"] <= steps
+            g["broken"] += not (
+                (now["success"] and success and now["steps"] == steps)
+                or cut_short
+                or (not now["success"] and not success and now["steps"] == steps)
+            )
+    rows = list(groups.values())
+    for g in rows:
+        if not g["same_params"]:
+            g["lost"] = None
+    return rows
 
 
 def outcomes(

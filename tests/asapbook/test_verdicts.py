@@ -135,3 +135,83 @@ def test_verdict_changes_set_the_first_verdict_beside_the_second():
     assert o["same_params"] and not o["changed"] and o["second_p"] is None  # identical
     with pytest.raises(ValueError, match="no test"):
         V.verdict_changes(first, family[:1], rows, chosen, chosen, pairs=family)
+
+
+def _loop_run(**settings):
+    """A run of the asap loop, stored as the benchmark stores one (its end only)."""
+    import asap
+
+    n = 12
+    rest = asap.straight_rod(n, 1.0)
+    rig = asap.Rig.both_ends(n)
+    ctrl = asap.ShapeController(rest, [n // 2], rig)
+    base = {"dt": 0.1, "steps": 300, "noise": 1e-3, "seed": 3}
+    rec = asap.simulate(ctrl, asap.ARAPRod(rest, rig), rest[[n // 2]] + [[0.0, 0.03]],
+                        **{**base, **settings})  # fmt: skip
+    return rec, {"success": bool(rec.converged), "blocked": bool(rec.blocked),
+                 "steps": rec.steps}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("settings", "outcome"),
+    [
+        ({"tol": 3e-3, "patience": 20}, "arrived"),
+        ({"tol": 1e-6, "patience": 20}, "out of patience"),
+        ({"tol": 1e-6}, "out of budget"),
+        ({"tol": 1e-6, "patience": 400}, "out of budget"),
+    ],
+)
+def test_a_run_ended_without_progress_is_told_from_its_stored_fields(settings, outcome):
+    rec, stored = _loop_run(**settings)
+    assert rec.outcome == outcome
+    assert V.ended_without_progress(stored, budget=300) == (outcome == "out of patience")
+
+
+def test_a_blocked_run_did_not_end_for_want_of_progress():
+    stored = {"success": False, "blocked": True, "steps": 12}
+    assert not V.ended_without_progress(stored, budget=300)
+    assert V.ended_without_progress({**stored, "blocked": False}, budget=300)
+    assert not V.ended_without_progress({**stored, "blocked": False, "steps": 300}, budget=300)
+
+
+def _before(rows, chosen):
+    return {"fields": ["plant", "task", "controller", "condition", "success", "steps"],
+            "runs": rows, "chosen": chosen}  # fmt: skip
+
+
+def test_rule_cost_counts_the_arrivals_the_rule_stopped_and_what_breaks_the_cut():
+    params = {"arap": {"asap": {"gain": 1.0}}}
+    now = [
+        {"plant": "arap", "task": 0, "controller": "asap", "condition": "clean",
+         "success": True, "steps": 300, "blocked": False},  # arrived in both, same step
+        {"plant": "arap", "task": 1, "controller": "asap", "condition": "clean",
+         "success": False, "steps": 250, "blocked": False},  # stopped; arrived at 900 before
+        {"plant": "arap", "task": 2, "controller": "asap", "condition": "clean",
+         "success": False, "steps": 400, "blocked": False},  # stopped; failed before too
+        {"plant": "arap", "task": 3, "controller": "asap", "condition": "clean",
+         "success": False, "steps": 1200, "blocked": False},  # out of budget in both
+        {"plant": "arap", "task": 4, "controller": "asap", "condition": "clean",
+         "success": True, "steps": 500, "blocked": False},  # arrives only now: breaks the cut
+    ]  # fmt: skip
+    before = _before(
+        [["arap", 0, "asap", "clean", True, 300], ["arap", 1, "asap", "clean", True, 900],
+         ["arap", 2, "asap", "clean", False, 1200], ["arap", 3, "asap", "clean", False, 1200],
+         ["arap", 4, "asap", "clean", False, 1200]],
+        params,
+    )  # fmt: skip
+    (g,) = V.rule_cost(now, before, params, budget=1200)
+    assert (g["tasks"], g["arrived_before"], g["arrived"]) == (5, 2, 2)
+    assert (g["lost"], g["stopped"], g["broken"]) == (1, 2, 1)
+    assert g["same_params"] is True
+    # retuned: nothing is attributed to the rule
+    (g,) = V.rule_cost(now, before, {"arap": {"asap": {"gain": 2.0}}}, budget=1200)
+    assert g["same_params"] is False and g["lost"] is None and g["broken"] == 0
+    assert (g["arrived_before"], g["arrived"], g["stopped"]) == (2, 2, 2)
+
+
+def test_rule_cost_refuses_a_run_without_counterpart_or_a_bad_file():
+    params = {"arap": {"asap": {"gain": 1.0}}}
+    with pytest.raises(ValueError, match="no counterpart"):
+        V.rule_cost([], _before([["arap", 0, "asap", "clean", True, 3]], params), params)
+    with pytest.raises(ValueError, match="fields"):
+        V.rule_cost([], {"runs": []}, params)
