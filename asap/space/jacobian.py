@@ -65,6 +65,20 @@ _HINGE = (
 )
 
 
+def _inverse_norm_estimate(inv: spla.LinearOperator) -> float:
+    """``||A_uu^-1||_1`` estimated by ``scipy.sparse.linalg.onenormest``, deterministically.
+
+    The estimator draws random sign vectors from NumPy's global generator: it is run
+    here from a fixed seed, and the caller's global state is put back, so the same rod
+    always gets the same estimate and a caller's seeded draws are not disturbed."""
+    state = np.random.get_state()
+    try:
+        np.random.seed(0)
+        return float(spla.onenormest(inv))
+    finally:
+        np.random.set_state(state)
+
+
 def servo_jacobian_3d(
     model: ASAPModel3D, gripped: Sequence[int], servoed: Sequence[int]
 ) -> NDArray[np.float64]:
@@ -132,7 +146,7 @@ def servo_jacobian_3d(
     except RuntimeError as exc:  # exactly singular
         raise ValueError(_unpinned(len(gn), _HINGE)) from exc
     inv = spla.LinearOperator(Auu.shape, matvec=lu.solve, rmatvec=lu.solve, dtype=float)
-    cond = spla.norm(Auu, 1) * spla.onenormest(inv)
+    cond = spla.norm(Auu, 1) * _inverse_norm_estimate(inv)
     if not np.isfinite(cond) or cond > MAX_CONDITION_3D:
         raise ValueError(
             _unpinned(len(gn), _HINGE)
