@@ -1,11 +1,12 @@
 """A rod in space: a constant 3-D ASAP model and its Jacobians.
 
-The 3-D counterpart of eqs. (1)-(3), (9) and (12) of the paper, with the
+The 3-D counterpart of eqs. (1)-(3), (9), (12) and laws (11) and (13) of the paper, with the
 linearised similarity ``s I + [omega]_x`` per triad (:mod:`asap.space.model`
 states the equations and what the model gives up). Not imported by
 ``import asap``: ``from asap.space import ASAPModel3D``.
 """
 
+from .control import ASAPRod3D, ShapeController3D, limit_command_3d
 from .jacobian import (
     MAX_CONDITION_3D,
     gripper_jacobian_3d,
@@ -25,6 +26,9 @@ from .model import (
 
 __all__ = [
     "MAX_CONDITION_3D",
+    "ASAPRod3D",
+    "ShapeController3D",
+    "limit_command_3d",
     "RANK_TOL",
     "ASAPModel3D",
     "asap_energy_3d",
