@@ -26,15 +26,15 @@ from .model import (
 
 __all__ = [
     "MAX_CONDITION_3D",
-    "ASAPRod3D",
-    "ShapeController3D",
-    "limit_command_3d",
     "RANK_TOL",
     "ASAPModel3D",
+    "ASAPRod3D",
+    "ShapeController3D",
     "asap_energy_3d",
     "asap_matrix_3d",
     "gripper_jacobian_3d",
     "gripper_poses_jacobian_3d",
+    "limit_command_3d",
     "servo_jacobian_3d",
     "similarity_basis_3d",
     "skew",

@@ -71,12 +71,12 @@ def _inverse_norm_estimate(inv: spla.LinearOperator) -> float:
     The estimator draws random sign vectors from NumPy's global generator: it is run
     here from a fixed seed, and the caller's global state is put back, so the same rod
     always gets the same estimate and a caller's seeded draws are not disturbed."""
-    state = np.random.get_state()
+    state = np.random.get_state()  # noqa: NPY002 (onenormest draws from the legacy generator)
     try:
-        np.random.seed(0)
+        np.random.seed(0)  # noqa: NPY002
         return float(spla.onenormest(inv))
     finally:
-        np.random.set_state(state)
+        np.random.set_state(state)  # noqa: NPY002
 
 
 def servo_jacobian_3d(

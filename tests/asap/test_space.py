@@ -497,11 +497,13 @@ def test_the_twist_term_wraps_on_a_ring():
 
 def test_the_jacobian_neither_depends_on_nor_moves_the_global_random_state():
     model = ASAPModel3D(helix(), twist=1.0)
-    np.random.seed(7)
-    expected_draw = np.random.random()
-    np.random.seed(7)
+    # the legacy global generator is what the estimator draws from
+    np.random.seed(7)  # noqa: NPY002
+    expected_draw = np.random.random()  # noqa: NPY002
+    np.random.seed(7)  # noqa: NPY002
     J1 = servo_jacobian_3d(model, [0, 1, 13], [5, 9])
-    assert np.random.random() == expected_draw  # the caller's sequence goes on undisturbed
-    np.random.seed(123)
+    # the caller's sequence goes on undisturbed
+    assert np.random.random() == expected_draw  # noqa: NPY002
+    np.random.seed(123)  # noqa: NPY002
     J2 = servo_jacobian_3d(model, [0, 1, 13], [5, 9])
     assert np.array_equal(J1, J2)
