@@ -210,14 +210,14 @@ def tuning_evaluations(grids: dict[str, dict[str, tuple]]) -> dict[str, int]:
 #: prediction says the offline law arrives, and the one it deploys wherever it does not.
 #: Each part keeps its own tuned parameters.
 DEPLOYED_PARTS = ("asap", "asap-adaptive")
-#: The benchmark's settings with the declared arrival rule, tolerance sweep and no-progress
-#: rule: the rods and the robot of the first benchmark, ``settle`` = :data:`SETTLE_STEPS`,
-#: ``sweep`` = :data:`SWEEP`, ``patience`` = :data:`PATIENCE`.
 #: The no-progress rule of the second amendment: a run ends, failed, after this many steps
 #: (10 s) neither within the tolerance nor better than its best by :data:`PATIENCE_DROP`.
 PATIENCE = 100
 #: The relative improvement on a run's best error that counts as progress.
 PATIENCE_DROP = 0.05
+#: The benchmark's settings with the declared arrival rule, tolerance sweep and no-progress
+#: rule: the rods and the robot of the first benchmark, ``settle`` = :data:`SETTLE_STEPS`,
+#: ``sweep`` = :data:`SWEEP`, ``patience`` = :data:`PATIENCE`.
 DECLARED_SETTINGS: Settings = replace(
     SETTINGS,
     loop=SETTINGS.loop.replace(
