@@ -3,7 +3,8 @@
 The 3-D counterpart of eqs. (1)-(3), (9), (12) and laws (11) and (13) of the paper, with the
 linearised similarity ``s I + [omega]_x`` per triad (:mod:`asap.space.model`
 states the equations and what the model gives up). Not imported by
-``import asap``: ``from asap.space import ASAPModel3D``.
+``import asap``: ``from asap.space import ASAPModel3D``. :class:`MujocoRod3D`,
+MuJoCo's rod in space (``pip install asap[mujoco]``), is imported on first use.
 """
 
 from .control import ASAPRod3D, ShapeController3D, limit_command_3d
@@ -41,3 +42,12 @@ __all__ = [
     "triad_fit_3d",
     "twist_matrix_3d",
 ]
+
+
+def __getattr__(name: str):
+    """``MujocoRod3D`` on first use: importing it imports MuJoCo (``pip install asap[mujoco]``)."""
+    if name == "MujocoRod3D":
+        from .mujoco_rod_3d import MujocoRod3D
+
+        return MujocoRod3D
+    raise AttributeError(f"module 'asap.space' has no attribute {name!r}")
