@@ -381,6 +381,7 @@ def test_bad_equilibrium_input_is_refused_with_a_sentence():
         rod.shape = rest[:-1]
 
 
+@needs_mujoco
 def test_the_plant_is_reached_from_asap_space_on_first_use():
     import asap.space
     from asap.space.mujoco_rod_3d import MujocoRod3D as direct
