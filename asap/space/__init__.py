@@ -14,6 +14,7 @@ from .jacobian import (
     gripper_poses_jacobian_3d,
     servo_jacobian_3d,
 )
+from .loop import SpaceRecord, rotate_about, simulate_3d
 from .model import (
     RANK_TOL,
     ASAPModel3D,
@@ -31,13 +32,16 @@ __all__ = [
     "ASAPModel3D",
     "ASAPRod3D",
     "ShapeController3D",
+    "SpaceRecord",
     "asap_energy_3d",
     "asap_matrix_3d",
     "gripper_jacobian_3d",
     "gripper_poses_jacobian_3d",
     "limit_command_3d",
+    "rotate_about",
     "servo_jacobian_3d",
     "similarity_basis_3d",
+    "simulate_3d",
     "skew",
     "triad_fit_3d",
     "twist_matrix_3d",
