@@ -62,7 +62,16 @@ def test_the_run_keeps_every_primary_test_and_both_broyden_variants():
     assert {cond for _, cond, *_ in D.PRIMARY} == set(D.RUN_CONDITIONS)
     # Yu et al.'s runs: some of the run's controllers, the deployed one with its parts
     assert set(D.EXTERNAL_CONTROLLERS) <= set(D.RUN_CONTROLLERS)
-    assert set(D.DEPLOYED_PARTS) <= set(D.EXTERNAL_CONTROLLERS)
+    if D.DEPLOYED in D.EXTERNAL_CONTROLLERS:
+        assert set(D.DEPLOYED_PARTS) <= set(D.EXTERNAL_CONTROLLERS)
+    # the second amendment: no prediction is needed on Yu et al.'s shapes
+    assert D.DEPLOYED not in D.EXTERNAL_CONTROLLERS
     assert set(D.EXTERNAL_CONDITIONS) <= set(D.RUN_CONDITIONS)
     assert D.EXTERNAL_STEPS in B.BUDGETS and D.EXTERNAL_STEPS <= D.DECLARED_SETTINGS.loop.steps
     assert 1 <= D.TUNING_TASKS <= 20
+    # the no-progress rule is in the declared loop, and the test suite a prefix of the first's
+    loop = D.DECLARED_SETTINGS.loop
+    assert (loop.patience, loop.patience_drop) == (D.PATIENCE, D.PATIENCE_DROP)
+    assert 1 < D.PATIENCE < loop.steps and 0 < D.PATIENCE_DROP < 1
+    assert D.PATIENCE > D.SETTLE_STEPS  # a run at the tolerance settles before it is stopped
+    assert 1 <= D.TEST_TASKS <= 200 and D.TEST_TASKS % len(B.FAMILIES) == 0
