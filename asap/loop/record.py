@@ -180,7 +180,8 @@ class Record:
     def steps(self) -> int:
         """The control steps taken (``len(velocities)``). A run that arrived with
         ``settings.settle`` > 1 ends at the step that completed the window, so this is the
-        time to success in steps and :attr:`arrived_at` the window's first step."""
+        time to success in steps and ``arrived_at`` the
+        window's first step."""
         return len(self.velocities)
 
     @property

@@ -3,7 +3,7 @@
 The 3-D counterpart of eqs. (1)-(3), (9), (12) and laws (11) and (13) of the paper, with the
 linearised similarity ``s I + [omega]_x`` per triad (:mod:`asap.space.model`
 states the equations and what the model gives up). Not imported by
-``import asap``: ``from asap.space import ASAPModel3D``. :class:`MujocoRod3D`,
+``import asap``: ``from asap.space import ASAPModel3D``. :class:`~asap.space.mujoco_rod_3d.MujocoRod3D`,
 MuJoCo's rod in space (``pip install asap[mujoco]``), is imported on first use.
 """
 

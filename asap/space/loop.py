@@ -46,7 +46,7 @@ class SpaceRecord:
     shapes : numpy.ndarray
         ``(K + 1, n, 3)`` shapes of the rod [m].
     outcome : str
-        One of :data:`OUTCOMES`.
+        One of ``OUTCOMES``: ``"arrived"``, ``"out of budget"``, ``"diverged"``.
     steps : int
         Control steps taken (``K``).
     arrived_at : int or None
@@ -128,7 +128,7 @@ def simulate_3d(
         A rod in space with ``constrained`` (exactly the controller's held nodes, in
         their order, then its anchored ones), ``shape`` (``(n, 3)``) and
         ``equilibrium(placed)``: :class:`asap.space.ASAPRod3D` or
-        :class:`asap.space.MujocoRod3D`.
+        :class:`asap.space.mujoco_rod_3d.MujocoRod3D`.
     targets : array_like
         ``(n_s, 3)`` target positions of the servoed nodes [m].
     dt : float, optional

@@ -92,7 +92,7 @@ plant base (``(n, 2)`` shapes, two slides per node, lengths by ``np.hypot``),
 and its force evaluation in a second ``MjData`` starts from that data's own
 reference frames, which is right in the plane (frames carried within the plane
 all agree) but not in space, where the frames of the settled rod must be
-copied first (:meth:`MujocoRod3D._forces`). The planar plant's cached MuJoCo
+copied first (``MujocoRod3D._forces``). The planar plant's cached MuJoCo
 Jacobian warm start, its equilibrium Jacobian and its saddle test are not
 carried over: a straight rod pushed end to end stays on its saddle here too,
 and nothing tells it.

@@ -2,7 +2,7 @@
 
 A first measurement of the 3-D goal: with the constant Jacobian of the 3-D ASAP model
 (:func:`asap.space.servo_jacobian_3d`, computed once from the rest shape), how many
-reachable tasks on MuJoCo's rod in space (:class:`asap.space.MujocoRod3D`) arrive. A task's
+reachable tasks on MuJoCo's rod in space (:class:`asap.space.mujoco_rod_3d.MujocoRod3D`) arrive. A task's
 targets are where MuJoCo's rod ends when its grippers are driven from rest to a random goal
 (so they are reachable by construction); the controller never sees that rod, only the rest
 shape, the grasp, the servoed nodes and the targets. Gravity is off.
