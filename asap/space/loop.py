@@ -90,7 +90,8 @@ def rotate_about(points: ArrayLike, centre: ArrayLike, rotation: ArrayLike) -> N
 
     Examples
     --------
-    >>> rotate_about([[1.0, 0.0, 0.0]], [0.0, 0.0, 0.0], [0.0, 0.0, np.pi / 2]).round(12) + 0.0
+    >>> turn = [0.0, 0.0, np.pi / 2]  # a quarter turn about z
+    >>> rotate_about([[1.0, 0.0, 0.0]], np.zeros(3), turn).round(12) + 0.0
     array([[0., 1., 0.]])
     """
     p = _as_points3(points, "points")

@@ -280,7 +280,8 @@ class MujocoRod3D:
     >>> from asap.space.mujoco_rod_3d import MujocoRod3D
     >>> rest = np.c_[np.linspace(0.0, 0.8, 21), np.zeros(21), np.zeros(21)]
     >>> rod = MujocoRod3D(rest, [0, 1, 20])
-    >>> q = rod.equilibrium(rest[[0, 1, 20]] + [[0, 0, 0], [0, 0, 0], [-0.05, 0.02, 0.1]])
+    >>> moved = [[0, 0, 0], [0, 0, 0], [-0.05, 0.02, 0.1]]  # the far end, in space
+    >>> q = rod.equilibrium(rest[[0, 1, 20]] + moved)
     >>> rod.converged, q.shape
     (True, (21, 3))
     """
